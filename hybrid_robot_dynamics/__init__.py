@@ -1,0 +1,25 @@
+"""Inverse dynamics of the Staicu-Craifaleanu (2017) two-module hybrid parallel robot.
+
+A 3-UPU translational module (legs A, B, C) carries a 3-UPS/S spherical module (legs D, E, F).
+Platform motion in; the six actuator displacements, velocities, forces and powers out.
+
+This package's library layer (everything importable from here) needs numpy only and never
+imports rclpy; ``hybrid_robot_dynamics.ros`` and ``hybrid_robot_dynamics.bag`` hold the ROS
+parts. Frames, signs and names: see :mod:`hybrid_robot_dynamics.kinematics`.
+"""
+
+from .dynamics import (DynamicsResult, PlatformState, SampleResult, inverse_dynamics,
+                       inverse_dynamics_one, static_forces)
+from .errors import (HybridRobotError, ParameterError, SingularConfigurationError, StateError,
+                     WorkspaceError)
+from .model import LEG_NAMES, RobotModel, build_model, default_model, model_from_file
+from .trajectories import SCENARIOS, scenario_state, time_grid
+
+__all__ = [
+    'DynamicsResult', 'HybridRobotError', 'LEG_NAMES', 'ParameterError', 'PlatformState',
+    'RobotModel', 'SCENARIOS', 'SampleResult', 'SingularConfigurationError', 'StateError',
+    'WorkspaceError', 'build_model', 'default_model', 'inverse_dynamics',
+    'inverse_dynamics_one', 'model_from_file', 'scenario_state', 'static_forces', 'time_grid',
+]
+
+__version__ = '0.1.0'

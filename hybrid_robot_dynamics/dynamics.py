@@ -1,0 +1,618 @@
+"""Inverse dynamics: platform motion in; actuator displacements, velocities, forces and powers out.
+
+Method (MODEL.md "Inverse dynamics"): virtual power with the generalized speeds
+(G_dot, omega). For every body the inertia-plus-gravity load (m (a_c - g), I_c eps +
+omega x I_c omega) is paired with its partial velocities; actuator force f_k (> 0 pushes the
+leg longer) pairs with lambda_dot_k. The result is J_twist^T f = F with J_twist block diagonal
+(see :func:`kinematics.jacobian_twist`), so it splits into two 3x3 systems:
+
+* rotation (upper legs D, E, F only):
+  sum_j f_j (q_j x u_j) = I_p eps + omega x I_p omega + sum_j q_j x W_j
+* translation (lower legs A, B, C):
+  sum_i f_i u_i = (m_lower + m_upper)(G_ddot - g) + sum_i W_i + sum_j T_j
+
+where q_j = S4_j - H, W is the load a leg passes to its platform joint S4, and T is the leg's
+total inertia-plus-gravity force (all of it reaches G, because an upper leg's base joint rides
+on the lower platform). This is the paper's eqs. (9)-(15) recast; it keeps the upper
+platform's omega x J omega and the U-joint-enforced spin of each leg, both of which the paper
+drops or leaves implicit.
+
+Leg model (per leg, given S1, S4 and their motion): u = (S4 - S1)/L, the leg frame
+[u, n, w] with n = z x u / |z x u|, w = u x n. The leg (cylinder and piston together) turns
+with omega_leg = u x u_dot + u_z phi_dot u, phi the azimuth of u (the cross turns about z with
+phi_dot). The cross is a point mass m1 at S1 with inertia J1_zz about z.
+
+One kernel (:func:`_leg_loads`) implements the per-leg formulas on plain components; it is
+called with Python floats for one sample (:func:`inverse_dynamics_one`, the node's path) and
+with numpy arrays for a batch (:func:`inverse_dynamics`), so both paths run the same algebra.
+
+Units: m, m/s, m/s^2, rad/s, rad/s^2, N, W. Arrays: sample axis N first, legs axis of 6 in the
+order A..F, 3-vectors in the base frame, quaternions (x, y, z, w).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import numpy as np
+
+from .errors import SingularConfigurationError, StateError, WorkspaceError
+from .kinematics import VERTICAL_TOL
+from .model import LEG_NAMES, RobotModel
+
+QUATERNION_NORM_TOL = 1e-6
+"""A quaternion whose norm differs from 1 by more than this is rejected (never renormalised);
+within it, the quaternion is divided by its norm to remove round-off."""
+
+MIN_SINGULAR_VALUE = 1e-6
+"""Poses whose normalised twist Jacobian has a smallest singular value below this are
+singular (:class:`SingularConfigurationError`)."""
+
+BATCH_CHUNK = 2048
+"""Samples processed per pass of the batch kernel (keeps temporaries in cache)."""
+
+
+@dataclass(frozen=True)
+class PlatformState:
+    """Motion of the two platforms for N samples (all base frame, SI units).
+
+    ``position`` (N, 3) G, m; ``velocity`` (N, 3) G_dot, m/s; ``acceleration`` (N, 3)
+    G_ddot, m/s^2 (H moves with G); ``quaternion`` (N, 4) ``q_base_upper`` (x, y, z, w);
+    ``angular_velocity`` (N, 3) omega, rad/s; ``angular_acceleration`` (N, 3) eps = d omega /
+    dt, rad/s^2. The lower platform never rotates.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    quaternion: np.ndarray
+    angular_velocity: np.ndarray
+    angular_acceleration: np.ndarray
+
+    FIELDS = ('position', 'velocity', 'acceleration', 'quaternion', 'angular_velocity',
+              'angular_acceleration')
+
+    def __len__(self) -> int:
+        return int(np.shape(self.position)[0])
+
+    def slice(self, sl: slice) -> 'PlatformState':
+        """Samples ``sl`` of this state."""
+        return PlatformState(*(getattr(self, f)[sl] for f in self.FIELDS))
+
+    @classmethod
+    def at_rest(cls, position, quaternion) -> 'PlatformState':
+        """Zero velocities and accelerations at the given poses (N, 3) and (N, 4)."""
+        G = np.atleast_2d(np.asarray(position, dtype=float))
+        z = np.zeros_like(G)
+        return cls(G, z, z, np.atleast_2d(np.asarray(quaternion, dtype=float)), z, z)
+
+
+@dataclass(frozen=True)
+class DynamicsResult:
+    """Outputs for N samples. ``displacement`` lambda (N, 6) m; ``velocity`` v (N, 6) m/s;
+    ``force`` f (N, 6) N (> 0 pushes the leg longer); ``power`` P = f v (N, 6) W;
+    ``min_singular_value`` (N,) and ``condition`` (N,) of the normalised twist Jacobian
+    (angular columns divided by the platform radius r)."""
+
+    displacement: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    power: np.ndarray
+    min_singular_value: np.ndarray
+    condition: np.ndarray
+
+
+class SampleResult(NamedTuple):
+    """Outputs for one sample, as tuples of six floats in the order A..F (see
+    :class:`DynamicsResult` for meanings and units)."""
+
+    displacement: tuple
+    velocity: tuple
+    force: tuple
+    power: tuple
+    min_singular_value: float
+    condition: float
+
+
+# ---------------------------------------------------------------------------------------------
+# The per-leg kernel: generic over Python floats and numpy arrays.
+
+def _leg_constants(model: RobotModel) -> tuple:
+    Au, An, Aw = model.leg_inertia_unw
+    gx, gy, gz = model.gravity
+    return (model.m1, model.m2, model.m3, Au, An, Aw, model.cross_inertia_z, gx, gy, gz,
+            model.l2 / 2, model.l3 / 2)
+
+
+def _leg_loads(sqrt, k, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
+    """Loads of one leg (or of arrays of legs) from its end-point motion.
+
+    d = S4 - S1 (dx, dy, dz), its rate d_dot (vx, vy, vz) and acceleration d_ddot
+    (ax, ay, az); b = acceleration of S1 (bx, by, bz). Returns
+    ``(L, L_dot, u, W, T, rho)`` flattened to components: leg length and rate, axis u, the
+    load W the leg passes to S4 (its share of the generalized force of a motion of S4), the
+    leg's total inertia-plus-gravity force T, and rho = |z x u|.
+    """
+    m1, m2, m3, Au, An, Aw, J1z, gx, gy, gz, hl2, hl3 = k
+    L = sqrt(dx * dx + dy * dy + dz * dz)
+    iL = 1.0 / L
+    ux = dx * iL
+    uy = dy * iL
+    uz = dz * iL
+    Ld = ux * vx + uy * vy + uz * vz
+    udx = (vx - Ld * ux) * iL
+    udy = (vy - Ld * uy) * iL
+    udz = (vz - Ld * uz) * iL
+    Ldd = (vx * vx + vy * vy + vz * vz - Ld * Ld) * iL + ux * ax + uy * ay + uz * az
+    t = 2.0 * Ld
+    uddx = (ax - Ldd * ux - t * udx) * iL
+    uddy = (ay - Ldd * uy - t * udy) * iL
+    uddz = (az - Ldd * uz - t * udz) * iL
+    rho = sqrt(ux * ux + uy * uy)
+    ir = 1.0 / rho
+    # leg frame: n = z x u / rho (horizontal), w = u x n
+    nx = -uy * ir
+    ny = ux * ir
+    wx = -uz * ux * ir
+    wy = -uz * uy * ir
+    wz = rho
+    un = nx * udx + ny * udy
+    uw = wx * udx + wy * udy + wz * udz
+    n_udd = nx * uddx + ny * uddy
+    w_udd = wx * uddx + wy * uddy + wz * uddz
+    # azimuth rate and acceleration of the cross (about z)
+    phid = un * ir
+    phidd = (n_udd + 2.0 * un * uz * uw * ir) * ir
+    # leg angular velocity / acceleration in the leg frame [u, n, w]
+    om_u = uz * phid
+    om_n = -uw
+    om_w = un
+    ep_u = uw * un + uz * phidd
+    ep_n = om_u * un - w_udd
+    ep_w = n_udd + om_u * uw
+    # Euler's equations for the summed central inertias of cylinder and piston
+    Mu = Au * ep_u + (Aw - An) * om_n * om_w
+    Mn = An * ep_n + (Au - Aw) * om_w * om_u
+    Mw = Aw * ep_w + (An - Au) * om_u * om_n
+    # inertia-plus-gravity forces: cross (at S1), cylinder, piston
+    ex = bx - gx
+    ey = by - gy
+    ez = bz - gz
+    F2x = m2 * (ex + hl2 * uddx)
+    F2y = m2 * (ey + hl2 * uddy)
+    F2z = m2 * (ez + hl2 * uddz)
+    F3x = m3 * (ex + ax - hl3 * uddx)
+    F3y = m3 * (ey + ay - hl3 * uddy)
+    F3z = m3 * (ez + az - hl3 * uddz)
+    Tx = m1 * ex + F2x + F3x
+    Ty = m1 * ey + F2y + F3y
+    Tz = m1 * ez + F2z + F3z
+    # load at S4 in the leg frame
+    F3n = F3x * nx + F3y * ny
+    F3w = F3x * wx + F3y * wy + F3z * wz
+    Wu = F3x * ux + F3y * uy + F3z * uz
+    Wn = F3n + (hl2 * (F2x * nx + F2y * ny) - hl3 * F3n + Mw
+                + (uz * Mu + J1z * phidd) * ir) * iL
+    Ww = F3w + (hl2 * (F2x * wx + F2y * wy + F2z * wz) - hl3 * F3w - Mn) * iL
+    Wx = Wu * ux + Wn * nx + Ww * wx
+    Wy = Wu * uy + Wn * ny + Ww * wy
+    Wz = Wu * uz + Ww * wz
+    return L, Ld, ux, uy, uz, Wx, Wy, Wz, Tx, Ty, Tz, rho
+
+
+def _sym3_extreme_eigs(sqrt, acos, cos, clip, a11, a22, a33, a12, a13, a23):
+    """Largest and smallest eigenvalue of a symmetric 3x3 matrix (closed form, Smith 1961)."""
+    q = (a11 + a22 + a33) / 3.0
+    b11 = a11 - q
+    b22 = a22 - q
+    b33 = a33 - q
+    p1 = a12 * a12 + a13 * a13 + a23 * a23
+    p = sqrt((b11 * b11 + b22 * b22 + b33 * b33 + 2.0 * p1) / 6.0 + 1e-300)
+    ip = 1.0 / p
+    detB = (b11 * (b22 * b33 - a23 * a23) - a12 * (a12 * b33 - a23 * a13)
+            + a13 * (a12 * a23 - b22 * a13)) * ip * ip * ip
+    phi = acos(clip(0.5 * detB, -1.0, 1.0)) / 3.0
+    return q + 2.0 * p * cos(phi), q + 2.0 * p * cos(phi + 2.0943951023931957)
+
+
+def _fclip(x, lo, hi):
+    return lo if x < lo else hi if x > hi else x
+
+
+# ---------------------------------------------------------------------------------------------
+# One sample (the node's path): Python floats only.
+
+def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
+                         velocity: Sequence[float], acceleration: Sequence[float],
+                         quaternion: Sequence[float], angular_velocity: Sequence[float],
+                         angular_acceleration: Sequence[float]) -> SampleResult:
+    """Inverse dynamics of one sample. Arguments as in :class:`PlatformState` without the
+    sample axis (3-sequences; the quaternion (x, y, z, w)). Equal to
+    :func:`inverse_dynamics` on the same sample to round-off.
+
+    Raises :class:`StateError`, :class:`WorkspaceError` or
+    :class:`SingularConfigurationError` (sample index 0) naming the field and the leg.
+    """
+    fields = (position, velocity, acceleration, angular_velocity, angular_acceleration)
+    try:
+        Gx, Gy, Gz = (float(c) for c in position)
+        vGx, vGy, vGz = (float(c) for c in velocity)
+        aGx, aGy, aGz = (float(c) for c in acceleration)
+        qx, qy, qz, qw = (float(c) for c in quaternion)
+        wx, wy, wz = (float(c) for c in angular_velocity)
+        ex, ey, ez = (float(c) for c in angular_acceleration)
+    except (TypeError, ValueError):
+        _raise_shape_error_one(fields, quaternion)
+        raise  # pragma: no cover - _raise_shape_error_one always raises
+    isfinite = math.isfinite
+    for name, vals in zip(PlatformState.FIELDS,
+                          ((Gx, Gy, Gz), (vGx, vGy, vGz), (aGx, aGy, aGz), (qx, qy, qz, qw),
+                           (wx, wy, wz), (ex, ey, ez))):
+        if not (isfinite(vals[0]) and isfinite(vals[1]) and isfinite(vals[2])
+                and isfinite(vals[-1])):
+            raise StateError(name, list(vals), 'not finite', sample=0)
+    qn = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if abs(qn - 1.0) > QUATERNION_NORM_TOL:
+        raise StateError('quaternion', [qx, qy, qz, qw],
+                         f'not a unit quaternion (norm {qn:.9g})', sample=0)
+    qx /= qn
+    qy /= qn
+    qz /= qn
+    qw /= qn
+    Q00 = 1 - 2 * (qy * qy + qz * qz)
+    Q01 = 2 * (qx * qy - qz * qw)
+    Q02 = 2 * (qx * qz + qy * qw)
+    Q10 = 2 * (qx * qy + qz * qw)
+    Q11 = 1 - 2 * (qx * qx + qz * qz)
+    Q12 = 2 * (qy * qz - qx * qw)
+    Q20 = 2 * (qx * qz - qy * qw)
+    Q21 = 2 * (qy * qz + qx * qw)
+    Q22 = 1 - 2 * (qx * qx + qy * qy)
+
+    k = _leg_constants(model)
+    sqrt = math.sqrt
+    b = model.base_offsets.tolist()
+    p = model.platform_offsets.tolist()
+    h = model.h
+    L0 = model.L0
+    lo, hi = model.stroke_min, model.stroke_max
+    lam = [0.0] * 6
+    vel = [0.0] * 6
+    ux = [0.0] * 6
+    uy = [0.0] * 6
+    uz = [0.0] * 6
+    # translation load on G: both platforms
+    mp = model.mp_lower + model.mp_upper
+    gx, gy, gz = model.gravity
+    FGx = mp * (aGx - gx)
+    FGy = mp * (aGy - gy)
+    FGz = mp * (aGz - gz)
+    MHx = MHy = MHz = 0.0
+    ax_ = [0.0] * 3
+    ay_ = [0.0] * 3
+    az_ = [0.0] * 3
+    for i in range(6):
+        px, py, _ = p[i]
+        bx0, by0, _ = b[i]
+        if i < 3:
+            dx = Gx + px - bx0
+            dy = Gy + py - by0
+            dz = Gz
+            r = _leg_loads(sqrt, k, dx, dy, dz, vGx, vGy, vGz, aGx, aGy, aGz, 0.0, 0.0, 0.0)
+        else:
+            qjx = Q00 * px + Q01 * py
+            qjy = Q10 * px + Q11 * py
+            qjz = Q20 * px + Q21 * py
+            # d_dot = omega x q, d_ddot = eps x q + omega x (omega x q)
+            vx = wy * qjz - wz * qjy
+            vy = wz * qjx - wx * qjz
+            vz = wx * qjy - wy * qjx
+            ddx = ey * qjz - ez * qjy + wy * vz - wz * vy
+            ddy = ez * qjx - ex * qjz + wz * vx - wx * vz
+            ddz = ex * qjy - ey * qjx + wx * vy - wy * vx
+            r = _leg_loads(sqrt, k, qjx - bx0, qjy - by0, h + qjz, vx, vy, vz,
+                           ddx, ddy, ddz, aGx, aGy, aGz)
+        L, Ld, u_x, u_y, u_z, Wx, Wy, Wz, Tx, Ty, Tz, rho = r
+        lam_i = L - L0
+        if not lo <= lam_i <= hi:
+            _raise_stroke(i, lam_i, lo, hi, 0)
+        if rho < VERTICAL_TOL:
+            _raise_vertical(i, rho, 0)
+        lam[i] = lam_i
+        vel[i] = Ld
+        ux[i] = u_x
+        uy[i] = u_y
+        uz[i] = u_z
+        if i < 3:
+            FGx += Wx
+            FGy += Wy
+            FGz += Wz
+        else:
+            FGx += Tx
+            FGy += Ty
+            FGz += Tz
+            MHx += qjy * Wz - qjz * Wy
+            MHy += qjz * Wx - qjx * Wz
+            MHz += qjx * Wy - qjy * Wx
+            j = i - 3
+            ax_[j] = qjy * u_z - qjz * u_y
+            ay_[j] = qjz * u_x - qjx * u_z
+            az_[j] = qjx * u_y - qjy * u_x
+    # upper platform: Q (Jp eps_p + omega_p x Jp omega_p), eps_p = Q^T eps, omega_p = Q^T omega
+    J1, J2, J3 = model.platform_inertia
+    mpu = model.mp_upper  # noqa: F841  (its force is in FG already)
+    op1 = Q00 * wx + Q10 * wy + Q20 * wz
+    op2 = Q01 * wx + Q11 * wy + Q21 * wz
+    op3 = Q02 * wx + Q12 * wy + Q22 * wz
+    ep1 = Q00 * ex + Q10 * ey + Q20 * ez
+    ep2 = Q01 * ex + Q11 * ey + Q21 * ez
+    ep3 = Q02 * ex + Q12 * ey + Q22 * ez
+    m1_ = J1 * ep1 + (J3 - J2) * op2 * op3
+    m2_ = J2 * ep2 + (J1 - J3) * op3 * op1
+    m3_ = J3 * ep3 + (J2 - J1) * op1 * op2
+    MHx += Q00 * m1_ + Q01 * m2_ + Q02 * m3_
+    MHy += Q10 * m1_ + Q11 * m2_ + Q12 * m3_
+    MHz += Q20 * m1_ + Q21 * m2_ + Q22 * m3_
+
+    fl, sl = _solve3_float(ux, uy, uz, FGx, FGy, FGz)
+    fu, su = _solve3_float(ax_, ay_, az_, MHx, MHy, MHz)
+    # conditioning of the normalised blocks
+    emax_l, emin_l = _gram_eigs_float(ux, uy, uz, 1.0)
+    emax_u, emin_u = _gram_eigs_float(ax_, ay_, az_, 1.0 / (model.r * model.r))
+    emax = emax_l if emax_l > emax_u else emax_u
+    emin = emin_l if emin_l < emin_u else emin_u
+    smin = math.sqrt(emin) if emin > 0.0 else 0.0
+    if smin < MIN_SINGULAR_VALUE:
+        _raise_singular(emin_l <= emin_u, smin, 0)
+    force = (fl[0], fl[1], fl[2], fu[0], fu[1], fu[2])
+    return SampleResult(tuple(lam), tuple(vel), force,
+                        tuple(force[i] * vel[i] for i in range(6)), smin,
+                        math.sqrt(emax) / smin)
+
+
+def _solve3_float(cx, cy, cz, Fx, Fy, Fz):
+    """Solve sum_k f_k c_k = F for three column vectors c_k = (cx[k], cy[k], cz[k])."""
+    # cross products of pairs of columns
+    c12x = cy[1] * cz[2] - cz[1] * cy[2]
+    c12y = cz[1] * cx[2] - cx[1] * cz[2]
+    c12z = cx[1] * cy[2] - cy[1] * cx[2]
+    det = cx[0] * c12x + cy[0] * c12y + cz[0] * c12z
+    idet = 1.0 / det if det != 0.0 else math.inf
+    c20x = cy[2] * cz[0] - cz[2] * cy[0]
+    c20y = cz[2] * cx[0] - cx[2] * cz[0]
+    c20z = cx[2] * cy[0] - cy[2] * cx[0]
+    c01x = cy[0] * cz[1] - cz[0] * cy[1]
+    c01y = cz[0] * cx[1] - cx[0] * cz[1]
+    c01z = cx[0] * cy[1] - cy[0] * cx[1]
+    return ((Fx * c12x + Fy * c12y + Fz * c12z) * idet,
+            (Fx * c20x + Fy * c20y + Fz * c20z) * idet,
+            (Fx * c01x + Fy * c01y + Fz * c01z) * idet), det
+
+
+def _gram_eigs_float(cx, cy, cz, scale):
+    """Largest and smallest eigenvalue of scale * (J J^T), J's rows c_k."""
+    g = [[scale * (cx[i] * cx[j] + cy[i] * cy[j] + cz[i] * cz[j]) for j in range(3)]
+         for i in range(3)]
+    return _sym3_extreme_eigs(math.sqrt, math.acos, math.cos, _fclip, g[0][0], g[1][1],
+                              g[2][2], g[0][1], g[0][2], g[1][2])
+
+
+def _raise_stroke(leg: int, lam: float, lo: float, hi: float, sample: int):
+    raise WorkspaceError('position' if leg < 3 else 'quaternion', lam,
+                         f'actuator displacement lambda = {lam:.6g} m outside the stroke '
+                         f'[{lo:.6g}, {hi:.6g}] m: the piston leaves its cylinder',
+                         sample=sample, leg=LEG_NAMES[leg])
+
+
+def _raise_vertical(leg: int, rho: float, sample: int):
+    raise WorkspaceError('position' if leg < 3 else 'quaternion', rho,
+                         'leg axis is vertical (|z x u| below '
+                         f'{VERTICAL_TOL:g}): the U joint\'s second axis is undefined',
+                         sample=sample, leg=LEG_NAMES[leg])
+
+
+def _raise_singular(lower: bool, smin: float, sample: int):
+    raise SingularConfigurationError(
+        'position' if lower else 'quaternion', smin,
+        f'singular pose: the normalised actuator Jacobian of legs '
+        f'{"A, B, C" if lower else "D, E, F"} has smallest singular value {smin:.3g} '
+        f'(< {MIN_SINGULAR_VALUE:g})', sample=sample, leg='ABC' if lower else 'DEF')
+
+
+def _raise_shape_error_one(fields, quaternion):
+    names = PlatformState.FIELDS
+    values = (fields[0], fields[1], fields[2], quaternion, fields[3], fields[4])
+    for name, v in zip(names, values):
+        want = 4 if name == 'quaternion' else 3
+        try:
+            ok = len(v) == want and all(isinstance(float(c), float) for c in v)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise StateError(name, v, f'expected {want} numbers', sample=0)
+    raise StateError('state', values, 'malformed state', sample=0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Batch path.
+
+def validate_state(state: PlatformState) -> tuple[np.ndarray, ...]:
+    """Check shapes, finiteness and unit quaternions; return the six fields as float arrays
+    (quaternions divided by their norms). Raises :class:`StateError` naming the field and the
+    first bad sample."""
+    arrays = []
+    n = None
+    for name in PlatformState.FIELDS:
+        want = 4 if name == 'quaternion' else 3
+        try:
+            a = np.asarray(getattr(state, name), dtype=float)
+        except (TypeError, ValueError) as err:
+            raise StateError(name, getattr(state, name), 'not numeric') from err
+        if a.ndim != 2 or a.shape[1] != want:
+            raise StateError(name, a.shape, f'expected shape (N, {want})')
+        if n is None:
+            n = a.shape[0]
+        elif a.shape[0] != n:
+            raise StateError(name, a.shape, f'expected {n} samples like position')
+        bad = ~np.isfinite(a).all(axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise StateError(name, a[i].tolist(), 'not finite', sample=i)
+        arrays.append(a)
+    q = arrays[3]
+    norm = np.sqrt(np.einsum('ni,ni->n', q, q))
+    bad = np.abs(norm - 1.0) > QUATERNION_NORM_TOL
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise StateError('quaternion', q[i].tolist(),
+                         f'not a unit quaternion (norm {norm[i]:.9g})', sample=i)
+    arrays[3] = q / norm[:, None]
+    return tuple(arrays)
+
+
+def inverse_dynamics(model: RobotModel, state: PlatformState) -> DynamicsResult:
+    """Inverse dynamics of N samples (see the module docstring for the method).
+
+    Raises :class:`StateError` for malformed input, :class:`WorkspaceError` for a pose
+    outside the workspace (naming the first sample and leg), and
+    :class:`SingularConfigurationError` for a singular pose.
+    """
+    arrays = validate_state(state)
+    n = arrays[0].shape[0]
+    out = [np.empty((n, 6)) for _ in range(4)] + [np.empty(n), np.empty(n)]
+    k = _leg_constants(model)
+    for start in range(0, n, BATCH_CHUNK):
+        stop = min(n, start + BATCH_CHUNK)
+        _batch_chunk(model, k, [a[start:stop] for a in arrays], [o[start:stop] for o in out],
+                     start)
+    return DynamicsResult(*out)
+
+
+def _batch_chunk(model, k, arrays, out, offset):
+    G, vG, aG, q, w, e = arrays
+    lam, vel, force, power, smin_out, cond_out = out
+    sqrt = np.sqrt
+    b = model.base_offsets
+    p = model.platform_offsets
+    Gx, Gy, Gz = G[:, 0:1], G[:, 1:2], G[:, 2:3]
+    vGx, vGy, vGz = vG[:, 0:1], vG[:, 1:2], vG[:, 2:3]
+    aGx, aGy, aGz = aG[:, 0:1], aG[:, 1:2], aG[:, 2:3]
+    # lower legs (n, 3)
+    lower = _leg_loads(sqrt, k, Gx + (p[:3, 0] - b[:3, 0]), Gy + (p[:3, 1] - b[:3, 1]),
+                       np.broadcast_to(Gz, (Gz.shape[0], 3)), vGx, vGy, vGz, aGx, aGy, aGz,
+                       0.0, 0.0, 0.0)
+    # upper legs: q_j = Q p_j (n, 3)
+    qx, qy, qz, qw = q[:, 0:1], q[:, 1:2], q[:, 2:3], q[:, 3:4]
+    Q00 = 1 - 2 * (qy * qy + qz * qz)
+    Q01 = 2 * (qx * qy - qz * qw)
+    Q02 = 2 * (qx * qz + qy * qw)
+    Q10 = 2 * (qx * qy + qz * qw)
+    Q11 = 1 - 2 * (qx * qx + qz * qz)
+    Q12 = 2 * (qy * qz - qx * qw)
+    Q20 = 2 * (qx * qz - qy * qw)
+    Q21 = 2 * (qy * qz + qx * qw)
+    Q22 = 1 - 2 * (qx * qx + qy * qy)
+    px, py = p[3:, 0], p[3:, 1]
+    qjx = Q00 * px + Q01 * py
+    qjy = Q10 * px + Q11 * py
+    qjz = Q20 * px + Q21 * py
+    wx, wy, wz = w[:, 0:1], w[:, 1:2], w[:, 2:3]
+    ex, ey, ez = e[:, 0:1], e[:, 1:2], e[:, 2:3]
+    vx = wy * qjz - wz * qjy
+    vy = wz * qjx - wx * qjz
+    vz = wx * qjy - wy * qjx
+    ddx = ey * qjz - ez * qjy + wy * vz - wz * vy
+    ddy = ez * qjx - ex * qjz + wz * vx - wx * vz
+    ddz = ex * qjy - ey * qjx + wx * vy - wy * vx
+    upper = _leg_loads(sqrt, k, qjx - b[3:, 0], qjy - b[3:, 1], model.h + qjz, vx, vy, vz,
+                       ddx, ddy, ddz, aGx, aGy, aGz)
+    Ll, Ldl, uxl, uyl, uzl, Wxl, Wyl, Wzl, _, _, _, rhol = lower
+    Lu, Ldu, uxu, uyu, uzu, Wxu, Wyu, Wzu, Txu, Tyu, Tzu, rhou = upper
+
+    lam[:, :3] = Ll - model.L0
+    lam[:, 3:] = Lu - model.L0
+    _check_workspace(model, lam, np.concatenate([rhol, rhou], axis=1), offset)
+    vel[:, :3] = Ldl
+    vel[:, 3:] = Ldu
+
+    mp = model.mp_lower + model.mp_upper
+    gx, gy, gz = model.gravity
+    FGx = mp * (aGx[:, 0] - gx) + Wxl.sum(axis=1) + Txu.sum(axis=1)
+    FGy = mp * (aGy[:, 0] - gy) + Wyl.sum(axis=1) + Tyu.sum(axis=1)
+    FGz = mp * (aGz[:, 0] - gz) + Wzl.sum(axis=1) + Tzu.sum(axis=1)
+    J1, J2, J3 = model.platform_inertia
+    op1 = Q00 * wx + Q10 * wy + Q20 * wz
+    op2 = Q01 * wx + Q11 * wy + Q21 * wz
+    op3 = Q02 * wx + Q12 * wy + Q22 * wz
+    ep1 = Q00 * ex + Q10 * ey + Q20 * ez
+    ep2 = Q01 * ex + Q11 * ey + Q21 * ez
+    ep3 = Q02 * ex + Q12 * ey + Q22 * ez
+    m1_ = J1 * ep1 + (J3 - J2) * op2 * op3
+    m2_ = J2 * ep2 + (J1 - J3) * op3 * op1
+    m3_ = J3 * ep3 + (J2 - J1) * op1 * op2
+    MHx = (Q00 * m1_ + Q01 * m2_ + Q02 * m3_)[:, 0] + (qjy * Wzu - qjz * Wyu).sum(axis=1)
+    MHy = (Q10 * m1_ + Q11 * m2_ + Q12 * m3_)[:, 0] + (qjz * Wxu - qjx * Wzu).sum(axis=1)
+    MHz = (Q20 * m1_ + Q21 * m2_ + Q22 * m3_)[:, 0] + (qjx * Wyu - qjy * Wxu).sum(axis=1)
+    # columns of the rotation block: a_j = q_j x u_j
+    axu = qjy * uzu - qjz * uyu
+    ayu = qjz * uxu - qjx * uzu
+    azu = qjx * uyu - qjy * uxu
+    force[:, :3] = _solve3_array(uxl, uyl, uzl, FGx, FGy, FGz)
+    force[:, 3:] = _solve3_array(axu, ayu, azu, MHx, MHy, MHz)
+    np.multiply(force, vel, out=power)
+    emax_l, emin_l = _gram_eigs_array(uxl, uyl, uzl, 1.0)
+    emax_u, emin_u = _gram_eigs_array(axu, ayu, azu, 1.0 / (model.r * model.r))
+    emin = np.minimum(emin_l, emin_u)
+    smin = np.sqrt(np.maximum(emin, 0.0))
+    bad = smin < MIN_SINGULAR_VALUE
+    if bad.any():
+        i = int(np.argmax(bad))
+        _raise_singular(bool(emin_l[i] <= emin_u[i]), float(smin[i]), offset + i)
+    smin_out[:] = smin
+    cond_out[:] = np.sqrt(np.maximum(emax_l, emax_u)) / smin
+
+
+def _check_workspace(model, lam, rho, offset):
+    lo, hi = model.stroke_min, model.stroke_max
+    bad = (lam < lo) | (lam > hi)
+    if bad.any():
+        i, leg = np.unravel_index(int(np.argmax(bad)), bad.shape)
+        _raise_stroke(int(leg), float(lam[i, leg]), lo, hi, offset + int(i))
+    bad = rho < VERTICAL_TOL
+    if bad.any():
+        i, leg = np.unravel_index(int(np.argmax(bad)), bad.shape)
+        _raise_vertical(int(leg), float(rho[i, leg]), offset + int(i))
+
+
+def _solve3_array(cx, cy, cz, Fx, Fy, Fz):
+    """Batch Cramer solve of sum_k f_k c_k = F; c components (n, 3), F components (n,)."""
+    c12x = cy[:, 1] * cz[:, 2] - cz[:, 1] * cy[:, 2]
+    c12y = cz[:, 1] * cx[:, 2] - cx[:, 1] * cz[:, 2]
+    c12z = cx[:, 1] * cy[:, 2] - cy[:, 1] * cx[:, 2]
+    c20x = cy[:, 2] * cz[:, 0] - cz[:, 2] * cy[:, 0]
+    c20y = cz[:, 2] * cx[:, 0] - cx[:, 2] * cz[:, 0]
+    c20z = cx[:, 2] * cy[:, 0] - cy[:, 2] * cx[:, 0]
+    c01x = cy[:, 0] * cz[:, 1] - cz[:, 0] * cy[:, 1]
+    c01y = cz[:, 0] * cx[:, 1] - cx[:, 0] * cz[:, 1]
+    c01z = cx[:, 0] * cy[:, 1] - cy[:, 0] * cx[:, 1]
+    det = cx[:, 0] * c12x + cy[:, 0] * c12y + cz[:, 0] * c12z
+    with np.errstate(divide='ignore', invalid='ignore'):
+        idet = 1.0 / det
+    return np.stack([(Fx * c12x + Fy * c12y + Fz * c12z) * idet,
+                     (Fx * c20x + Fy * c20y + Fz * c20z) * idet,
+                     (Fx * c01x + Fy * c01y + Fz * c01z) * idet], axis=1)
+
+
+def _gram_eigs_array(cx, cy, cz, scale):
+    def dot(i, j):
+        return scale * (cx[:, i] * cx[:, j] + cy[:, i] * cy[:, j] + cz[:, i] * cz[:, j])
+    return _sym3_extreme_eigs(np.sqrt, np.arccos, np.cos, np.clip, dot(0, 0), dot(1, 1),
+                              dot(2, 2), dot(0, 1), dot(0, 2), dot(1, 2))
+
+
+def static_forces(model: RobotModel, position, quaternion) -> np.ndarray:
+    """Actuator forces (N, 6), N, holding the robot at rest at the given poses against
+    gravity: position (N, 3) G, quaternion (N, 4) (x, y, z, w)."""
+    return inverse_dynamics(model, PlatformState.at_rest(position, quaternion)).force

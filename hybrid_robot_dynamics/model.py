@@ -1,0 +1,177 @@
+"""The frozen robot model: validated parameters plus every derived constant.
+
+A :class:`RobotModel` is built once from a complete, validated parameter set
+(:func:`build_model`) and never changes; a parameter change builds a new model and the caller
+swaps it in whole. Lengths in m, masses in kg, inertias in kg m^2, angles in rad.
+
+Derived constants (MODEL.md): tan(delta) = r sin(nu) / (R - r cos(nu)),
+tan(beta) = h sin(delta) / (r sin(nu)), L0 = h / sin(beta), l1 = L0 - l3.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from . import params as _params
+from .errors import ParameterError
+
+LEG_NAMES: tuple[str, ...] = ('A', 'B', 'C', 'D', 'E', 'F')
+"""Actuator order in every array, message and CSV: lower module A, B, C, upper module D, E, F."""
+
+AZIMUTHS: tuple[float, ...] = (0.0, 2 * math.pi / 3, -2 * math.pi / 3) * 2
+"""Leg azimuths a (paper eq. 1): A/D 0, B/E 2 pi/3, C/F -2 pi/3."""
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """Immutable robot model. Build it with :func:`build_model`; do not construct directly.
+
+    Geometry: ``R`` base radius, ``r`` platform radius, ``h`` module height, ``nu`` joint
+    offset angle, ``l2`` cylinder length, ``l3`` piston length; derived ``delta``, ``beta``,
+    ``L0`` (leg length at home), ``l1`` (piston inner-end offset at home).
+    ``base_offsets`` (6, 3): S1 relative to O (legs A-C) or to G (legs D-F), base frame.
+    ``platform_offsets`` (6, 3): S4 relative to G (legs A-C, base frame) or to H (legs D-F,
+    upper-platform frame).
+
+    Leg inertia: cylinder and piston share the leg's rotation, so their *central* inertias are
+    summed in the leg frame [u, n, u x n]: ``leg_inertia_unw`` = (axial, about n, about u x n).
+    ``cross_inertia_z`` is J1 about z (the only axis the cross turns about).
+    """
+
+    parameters: Mapping[str, Any] = field(repr=False)
+    R: float
+    r: float
+    h: float
+    nu: float
+    l2: float
+    l3: float
+    delta: float
+    beta: float
+    L0: float
+    l1: float
+    m1: float
+    m2: float
+    m3: float
+    mp_lower: float
+    mp_upper: float
+    cross_inertia_z: float
+    leg_inertia_unw: tuple[float, float, float]
+    platform_inertia: tuple[float, float, float]
+    gravity: tuple[float, float, float]
+    base_offsets: np.ndarray = field(repr=False)
+    platform_offsets: np.ndarray = field(repr=False)
+
+    @property
+    def stroke_min(self) -> float:
+        """Smallest actuator displacement: the piston's inner end at the cylinder's S1 end."""
+        return -self.l1
+
+    @property
+    def stroke_max(self) -> float:
+        """Largest actuator displacement: the piston's inner end at the cylinder's far end."""
+        return self.l2 - self.l1
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> 'RobotModel':
+        """A new model: these parameters plus ``overrides`` (validated whole)."""
+        return build_model(overrides, base=self.parameters)
+
+
+def _central_diagonal(name: str, diag: list[float], mass: float, arm: float,
+                      transverse: tuple[int, int], reference: str) -> list[float]:
+    """Central inertia diagonal of a leg body. ``arm`` is the distance from the given
+    reference point to the mass centre along the leg axis; ``transverse`` the indices of the
+    two axes perpendicular to the leg."""
+    out = list(diag)
+    if reference == 'joint':
+        for i in transverse:
+            out[i] = diag[i] - mass * arm * arm
+    tol = 1e-12 * max(1.0, max(abs(v) for v in diag))
+    if min(out) < -tol:
+        raise ParameterError(name, diag, f'about the mass centre the inertia would be {out} '
+                             f'(negative) with inertia.reference = "{reference}"')
+    _check_triangle(name, out, diag, f' about the mass centre (inertia.reference = '
+                    f'"{reference}")' if reference == 'joint' else '')
+    return out
+
+
+def _check_triangle(name: str, d: list[float], shown: list[float], where: str = '') -> None:
+    tol = 1e-12 * max(1.0, max(abs(v) for v in d))
+    for i in range(3):
+        if d[i] > d[(i + 1) % 3] + d[(i + 2) % 3] + tol:
+            raise ParameterError(name, shown, f'violates the triangle inequality{where}: '
+                                 f'element {i} ({d[i]:g}) exceeds the sum of the other two')
+
+
+def build_model(overrides: Mapping[str, Any] | None = None,
+                base: Mapping[str, Any] | None = None) -> RobotModel:
+    """Validate a parameter set and build the frozen model.
+
+    ``base`` (default: the declared defaults) is updated with ``overrides``; every value is
+    checked (:func:`params.coerce`) and the combination is checked physically (home pose
+    inside the workspace, inertias about the mass centres valid). Raises
+    :class:`ParameterError` naming the parameter and the value; nothing is half-applied,
+    because nothing is applied until the whole new model exists.
+    """
+    p = _params.merge(base if base is not None else _params.defaults(), overrides or {})
+    missing = [n for n in _params.MODEL_PARAMETER_NAMES if n not in p]
+    if missing:
+        raise ParameterError(missing[0], None, 'missing parameter')
+    extra = [n for n in p if n not in _params.MODEL_PARAMETER_NAMES]
+    if extra:
+        raise ParameterError(extra[0], p[extra[0]], 'not a model parameter')
+    R = p['geometry.base_radius']
+    r = p['geometry.platform_radius']
+    h = p['geometry.module_height']
+    nu = p['geometry.joint_offset_angle']
+    l2 = p['geometry.cylinder_length']
+    l3 = p['geometry.piston_length']
+    delta = math.atan2(r * math.sin(nu), R - r * math.cos(nu))
+    beta = math.atan2(h * math.sin(delta), r * math.sin(nu))
+    L0 = h / math.sin(beta)
+    l1 = L0 - l3
+    if l1 < 0.0:
+        raise ParameterError('geometry.piston_length', l3, f'longer than the home leg length '
+                             f'L0 = {L0:.6g} m: the piston would leave its cylinder at home')
+    if l1 > l2:
+        raise ParameterError('geometry.cylinder_length', l2, f'shorter than l1 = L0 - l3 = '
+                             f'{l1:.6g} m: the piston would leave its cylinder at home')
+    ref = p['inertia.reference']
+    m2 = p['inertia.cylinder_mass']
+    m3 = p['inertia.piston_mass']
+    for name in ('inertia.cross_diagonal', 'inertia.cylinder_diagonal',
+                 'inertia.piston_diagonal', 'inertia.upper_platform_diagonal'):
+        _check_triangle(name, p[name], p[name])
+    # cylinder frame [u, n, w]: axial index 0; piston frame [n, w, u]: axial index 2
+    cyl = _central_diagonal('inertia.cylinder_diagonal', p['inertia.cylinder_diagonal'], m2,
+                            l2 / 2, (1, 2), ref)
+    pis = _central_diagonal('inertia.piston_diagonal', p['inertia.piston_diagonal'], m3,
+                            l3 / 2, (0, 1), ref)
+    leg_unw = (cyl[0] + pis[2], cyl[1] + pis[0], cyl[2] + pis[1])
+    base_off = np.zeros((6, 3))
+    plat_off = np.zeros((6, 3))
+    for k, a in enumerate(AZIMUTHS):
+        base_off[k] = (R * math.cos(a), R * math.sin(a), 0.0)
+        plat_off[k] = (r * math.cos(a + nu), r * math.sin(a + nu), 0.0)
+    base_off.setflags(write=False)
+    plat_off.setflags(write=False)
+    return RobotModel(
+        parameters=dict(p), R=R, r=r, h=h, nu=nu, l2=l2, l3=l3, delta=delta, beta=beta,
+        L0=L0, l1=l1, m1=p['inertia.cross_mass'], m2=m2, m3=m3,
+        mp_lower=p['inertia.lower_platform_mass'], mp_upper=p['inertia.upper_platform_mass'],
+        cross_inertia_z=p['inertia.cross_diagonal'][2], leg_inertia_unw=leg_unw,
+        platform_inertia=tuple(p['inertia.upper_platform_diagonal']),
+        gravity=tuple(p['gravity']), base_offsets=base_off, platform_offsets=plat_off)
+
+
+def default_model() -> RobotModel:
+    """The paper's example robot (the declared defaults)."""
+    return build_model()
+
+
+def model_from_file(path: str, overrides: Mapping[str, Any] | None = None) -> RobotModel:
+    """Model from a ROS 2 params file plus optional overrides."""
+    return build_model(overrides, base=_params.load_params_file(path))

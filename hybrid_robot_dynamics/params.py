@@ -1,0 +1,272 @@
+"""The one declaration table of the robot's parameters, params-file loading and validation.
+
+Every parameter the library (and the ROS node) knows is declared exactly once, in
+:data:`MODEL_PARAMETERS` (the robot model) and :data:`NODE_PARAMETERS` (the node's own
+settings). The params file ``config/hybrid_robot.yaml`` only overrides values; a test checks
+that its keys equal the declared names. The ROS node builds its parameter descriptors from
+these same tables.
+
+Type rules (the same in YAML, ``-p NAME:=VALUE`` and ``ros2 param set``): an integer given for a
+``double`` is the equal double (``mass: 2`` is 2.0); a bool or a string for a number is an
+error; arrays must have the declared length.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping
+
+from .errors import ParameterError
+
+DOUBLE = 'double'
+DOUBLE_ARRAY = 'double_array'
+STRING = 'string'
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter.
+
+    ``low``/``high`` bound a double (or every element of an array); ``low_open`` makes the
+    lower bound strict (``> low``). ``choices`` lists the allowed strings. ``read_only`` marks
+    parameters a running node must not change.
+    """
+
+    name: str
+    type: str
+    default: Any
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    length: int | None = None
+    choices: tuple[str, ...] | None = None
+    read_only: bool = False
+
+    def range_text(self) -> str:
+        """The valid range in words, for messages and descriptors."""
+        if self.choices:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        parts = []
+        if self.low is not None:
+            parts.append(f'{">" if self.low_open else ">="} {self.low:g}')
+        if self.high is not None:
+            parts.append(f'<= {self.high:g}')
+        text = ' and '.join(parts) if parts else 'any finite value'
+        if self.length is not None:
+            text = f'{self.length} values, each {text}'
+        return text
+
+
+_PI = math.pi
+
+MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('geometry.base_radius', DOUBLE, 0.6, 'm',
+              'R: radius of the circle of the legs\' base joints S1 (base for A, B, C; lower '
+              'platform for D, E, F)', low=0.0, low_open=True),
+    ParamSpec('geometry.platform_radius', DOUBLE, 0.2, 'm',
+              'r: radius of the circle of the legs\' platform joints S4', low=0.0,
+              low_open=True),
+    ParamSpec('geometry.module_height', DOUBLE, 0.8, 'm',
+              'h: height of G above O and of H above G at home', low=0.0, low_open=True),
+    ParamSpec('geometry.joint_offset_angle', DOUBLE, _PI / 6, 'rad',
+              'nu: azimuth offset of a leg\'s platform joint from its base joint (paper eq. 1)',
+              low=0.0, high=_PI, low_open=True),
+    ParamSpec('geometry.cylinder_length', DOUBLE, 1.0, 'm', 'l2: length of each cylinder',
+              low=0.0, low_open=True),
+    ParamSpec('geometry.piston_length', DOUBLE, 0.6, 'm', 'l3: length of each piston',
+              low=0.0, low_open=True),
+    ParamSpec('inertia.reference', STRING, 'joint', '',
+              'point the leg bodies\' inertia tensors are given about: "joint" (S1 for the '
+              'cylinder, S3 for the piston; the paper\'s eq. 9) or "com" (central)',
+              choices=('joint', 'com')),
+    ParamSpec('inertia.cross_mass', DOUBLE, 0.0, 'kg',
+              'm1: mass of each U-joint cross, a point mass at S1', low=0.0),
+    ParamSpec('inertia.cross_diagonal', DOUBLE_ARRAY, [0.0, 0.0, 0.0], 'kg m^2',
+              'J1: inertia of the cross about S1 in the cross frame [e_h, n, z]', low=0.0,
+              length=3),
+    ParamSpec('inertia.cylinder_mass', DOUBLE, 1.0, 'kg', 'm2: mass of each cylinder',
+              low=0.0),
+    ParamSpec('inertia.cylinder_diagonal', DOUBLE_ARRAY, [0.01, 0.325, 0.325], 'kg m^2',
+              'J2: cylinder inertia in the cylinder frame [u, n, u x n], about S1 (joint) or '
+              'the mass centre (com)', low=0.0, length=3),
+    ParamSpec('inertia.piston_mass', DOUBLE, 0.75, 'kg', 'm3: mass of each piston', low=0.0),
+    ParamSpec('inertia.piston_diagonal', DOUBLE_ARRAY, [0.325, 0.325, 0.01], 'kg m^2',
+              'J3: piston inertia in the piston frame [n, u x n, u], about S3 (joint) or the '
+              'mass centre (com)', low=0.0, length=3),
+    ParamSpec('inertia.lower_platform_mass', DOUBLE, 5.0, 'kg',
+              'mass of the lower (translating) platform, centred at G', low=0.0),
+    ParamSpec('inertia.upper_platform_mass', DOUBLE, 5.0, 'kg',
+              'mass of the upper (rotating) platform, centred at H', low=0.0),
+    ParamSpec('inertia.upper_platform_diagonal', DOUBLE_ARRAY, [0.6, 0.6, 1.2], 'kg m^2',
+              'Jp: upper-platform inertia about H in the platform frame', low=0.0, length=3),
+    ParamSpec('gravity', DOUBLE_ARRAY, [0.0, 0.0, -9.81], 'm/s^2',
+              'gravitational acceleration in the base frame', length=3),
+)
+
+NODE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('base_frame', STRING, 'base_link', '',
+              'frame id setpoints must carry and outputs are expressed in', read_only=True),
+    ParamSpec('input_timeout_s', DOUBLE, 0.1, 's',
+              'time without a valid setpoint after which the node times out', low=0.0,
+              low_open=True),
+    ParamSpec('on_timeout', STRING, 'stop', '',
+              'what to do on timeout: "stop" (publish nothing) or "hold_static" (publish the '
+              'static forces at the last valid pose)', choices=('stop', 'hold_static')),
+)
+
+MODEL_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in MODEL_PARAMETERS)
+_SPECS: dict[str, ParamSpec] = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS}
+
+
+def spec(name: str) -> ParamSpec:
+    """The declaration of ``name``; :class:`ParameterError` if no such parameter exists."""
+    try:
+        return _SPECS[name]
+    except KeyError:
+        raise ParameterError(name, None, 'unknown parameter; known: '
+                             + ', '.join(sorted(_SPECS))) from None
+
+
+def defaults(table: Iterable[ParamSpec] = MODEL_PARAMETERS) -> dict[str, Any]:
+    """The declared defaults as a flat ``{name: value}`` dict (fresh copies of lists)."""
+    return {p.name: (list(p.default) if isinstance(p.default, list) else p.default)
+            for p in table}
+
+
+def coerce(name: str, value: Any) -> Any:
+    """Check ``value`` against the declaration of ``name`` and return it in canonical form.
+
+    Doubles come back as ``float`` (an ``int`` is accepted and converted), arrays as a
+    ``list`` of ``float``, strings as ``str``. Raises :class:`ParameterError` naming the
+    parameter and the value for a wrong type, a wrong length, a non-finite number or a value
+    outside the declared range.
+    """
+    p = spec(name)
+    if p.type == STRING:
+        if not isinstance(value, str):
+            raise ParameterError(name, value, f'expected a string, {p.range_text()}')
+        if p.choices and value not in p.choices:
+            raise ParameterError(name, value, f'must be {p.range_text()}')
+        return value
+    if p.type == DOUBLE:
+        return _check_number(p, name, value)
+    # DOUBLE_ARRAY
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        raise ParameterError(name, value, f'expected an array of {p.length} numbers')
+    items = list(value)
+    if p.length is not None and len(items) != p.length:
+        raise ParameterError(name, value,
+                             f'expected {p.length} values, got {len(items)}')
+    return [_check_number(p, f'{name}[{i}]', v, whole=value) for i, v in enumerate(items)]
+
+
+def _check_number(p: ParamSpec, label: str, value: Any, whole: Any = None) -> float:
+    shown = value if whole is None else whole
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            import numpy as np
+            ok = isinstance(value, (np.integer, np.floating))
+        except ImportError:  # pragma: no cover - numpy is a hard dependency
+            ok = False
+        if not ok:
+            raise ParameterError(label, shown, 'expected a number (write e.g. 2.0), got '
+                                 + type(value).__name__)
+    x = float(value)
+    if not math.isfinite(x):
+        raise ParameterError(label, shown, 'must be finite')
+    if p.low is not None and (x <= p.low if p.low_open else x < p.low):
+        raise ParameterError(label, shown, f'must be {p.range_text()}')
+    if p.high is not None and x > p.high:
+        raise ParameterError(label, shown, f'must be {p.range_text()}')
+    return x
+
+
+def merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` updated with ``overrides``, every override coerced; nothing is applied if any
+    override is bad (the caller's ``base`` is never modified)."""
+    out = dict(base)
+    for name, value in overrides.items():
+        out[name] = coerce(name, value)
+    return out
+
+
+def flatten_params_yaml(doc: Any, source: str = 'params file',
+                        node_name: str = 'inverse_dynamics') -> dict[str, Any]:
+    """Flatten a ROS 2 params-file document to ``{dotted.name: value}``.
+
+    Accepts the standard layout ``{'/**': {'ros__parameters': {...nested...}}}``; entries
+    for ``/**``, ``node_name`` and ``/node_name`` are merged in that order. Names are not
+    checked here (see :func:`load_params_file`).
+    """
+    if not isinstance(doc, dict):
+        raise ParameterError(source, doc, 'not a ROS 2 params file (expected a mapping '
+                             'like "/**: {ros__parameters: {...}}")')
+    flat: dict[str, Any] = {}
+    found = False
+    for key in ('/**', node_name, '/' + node_name):
+        entry = doc.get(key)
+        if entry is None:
+            continue
+        if not isinstance(entry, dict) or 'ros__parameters' not in entry:
+            raise ParameterError(f'{source}: {key}', entry, 'expected "ros__parameters:"')
+        found = True
+        _flatten(entry['ros__parameters'] or {}, '', flat)
+    if not found:
+        raise ParameterError(source, sorted(doc), 'no "/**" or '
+                             f'"{node_name}" entry with ros__parameters')
+    return flat
+
+
+def _flatten(node: Mapping[str, Any], prefix: str, out: dict[str, Any]) -> None:
+    for key, value in node.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            _flatten(value, name + '.', out)
+        else:
+            out[name] = value
+
+
+def load_params_file(path: str, node_name: str = 'inverse_dynamics') -> dict[str, Any]:
+    """Read a ROS 2 params file and return the validated model parameters (defaults updated
+    with the file's values). Node parameters in the file are checked but not returned.
+
+    Raises :class:`ParameterError` naming the file and the parameter for anything bad.
+    """
+    import yaml  # local import: only file loading needs it
+
+    try:
+        with open(path, encoding='utf-8') as fh:
+            doc = yaml.safe_load(fh)
+    except OSError as err:
+        raise ParameterError(str(path), None, f'cannot read params file: {err.strerror}') \
+            from err
+    except yaml.YAMLError as err:
+        raise ParameterError(str(path), None, f'not valid YAML: {err}') from err
+    flat = flatten_params_yaml(doc, str(path), node_name)
+    model_over = {}
+    for name, value in flat.items():
+        coerce(name, value)  # unknown names and bad node values fail here, too
+        if name in MODEL_PARAMETER_NAMES:
+            model_over[name] = value
+    return merge(defaults(), model_over)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one ``NAME:=VALUE`` override as ``--ros-args -p`` does (YAML value syntax).
+
+    ``-p inertia.cylinder_mass:=2`` gives 2 (later coerced to 2.0), ``-p gravity:=[0, 0,
+    -1.62]`` a list, ``-p inertia.reference:=com`` a string.
+    """
+    import yaml
+
+    name, sep, raw = text.partition(':=')
+    if not sep or not name:
+        raise ParameterError(text, text, 'expected NAME:=VALUE')
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ''
+    except yaml.YAMLError as err:
+        raise ParameterError(name, raw, f'cannot parse value: {err}') from err
+    return name.strip(), value
