@@ -1,0 +1,7 @@
+"""``python -m hybrid_robot_dynamics <verb>``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

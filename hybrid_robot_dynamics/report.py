@@ -1,0 +1,113 @@
+"""Outputs for people and other programs: the MODEL.md CSV, the summary table, the plots.
+
+CSV (MODEL.md "Exchange format"): header ``t,lambda_A..F,v_A..F,f_A..F,P_A..F``, one row per
+sample, every value written with ``%.17g``. Arrays are (N, 6) in the order A..F, SI units.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+import numpy as np
+
+from .model import LEG_NAMES
+
+CSV_COLUMNS: tuple[str, ...] = ('t',) + tuple(
+    f'{q}_{leg}' for q in ('lambda', 'v', 'f', 'P') for leg in LEG_NAMES)
+"""Columns of the exchange CSV, in order."""
+
+
+def csv_table(t, displacement, velocity, force, power) -> np.ndarray:
+    """The (N, 25) table of the exchange CSV."""
+    t = np.asarray(t, dtype=float).reshape(-1, 1)
+    return np.hstack([t] + [np.asarray(a, dtype=float) for a in
+                            (displacement, velocity, force, power)])
+
+
+def write_csv(path: str, t, displacement, velocity, force, power,
+              extra: Sequence[tuple[str, np.ndarray]] = ()) -> None:
+    """Write the exchange CSV atomically (to ``path + '.tmp'``, then rename). ``extra`` adds
+    named columns after the MODEL.md ones."""
+    table = csv_table(t, displacement, velocity, force, power) + 0.0  # no "-0"
+    header = list(CSV_COLUMNS)
+    for name, col in extra:
+        header.append(name)
+        table = np.hstack([table, np.asarray(col, dtype=float).reshape(-1, 1)])
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    tmp = path + '.tmp'
+    with open(tmp, 'w', encoding='ascii', newline='\n') as fh:
+        fh.write(','.join(header) + '\n')
+        for row in table:
+            fh.write(','.join('%.17g' % v for v in row) + '\n')
+    os.replace(tmp, path)
+
+
+def read_csv(path: str) -> tuple[list[str], np.ndarray]:
+    """Header and (N, columns) values of a CSV written by :func:`write_csv`."""
+    with open(path, encoding='ascii') as fh:
+        header = fh.readline().strip().split(',')
+    data = np.loadtxt(path, delimiter=',', skiprows=1, ndmin=2)
+    return header, data
+
+
+def summary_text(t, force, power, static_force: Sequence[float] | None = None,
+                 title: str = '') -> str:
+    """A table of peak |f| and |P| per actuator (with the time of each peak) and, if given,
+    the static (gravity-only) forces at the start pose."""
+    t = np.asarray(t, dtype=float)
+    force = np.asarray(force, dtype=float)
+    power = np.asarray(power, dtype=float)
+    lines = []
+    if title:
+        lines.append(title)
+    head = f'{"actuator":>8} {"peak |f| [N]":>13} {"at t [s]":>9} {"peak |P| [W]":>13} ' \
+           f'{"at t [s]":>9}'
+    if static_force is not None:
+        head += f' {"static f [N]":>13}'
+    lines.append(head)
+    for k, leg in enumerate(LEG_NAMES):
+        i_f = int(np.argmax(np.abs(force[:, k])))
+        i_p = int(np.argmax(np.abs(power[:, k])))
+        row = (f'{leg:>8} {abs(force[i_f, k]):13.6f} {t[i_f]:9.3f} '
+               f'{abs(power[i_p, k]):13.6f} {t[i_p]:9.3f}')
+        if static_force is not None:
+            row += f' {static_force[k]:13.6f}'
+        lines.append(row)
+    lines.append(f'{len(t)} samples, t = {t[0]:g} .. {t[-1]:g} s; f > 0 pushes a leg longer')
+    return '\n'.join(lines)
+
+
+def plot(path: str, t, force, power, title: str = '') -> None:
+    """Forces and powers of the lower (A, B, C) and upper (D, E, F) module over time, as the
+    paper's Figs. 4-11 show them, written to a PNG."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(t, dtype=float)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    panels = ((0, 0, force, slice(0, 3), 'force f [N]', 'lower module (A, B, C)'),
+              (0, 1, force, slice(3, 6), 'force f [N]', 'upper module (D, E, F)'),
+              (1, 0, power, slice(0, 3), 'power P [W]', ''),
+              (1, 1, power, slice(3, 6), 'power P [W]', ''))
+    styles = ('-', '--', ':')
+    for row, col, data, legs, ylabel, head in panels:
+        ax = axes[row][col]
+        for j, k in enumerate(range(legs.start, legs.stop)):
+            ax.plot(t, np.asarray(data)[:, k], styles[j], label=LEG_NAMES[k])
+        ax.set_ylabel(ylabel)
+        if head:
+            ax.set_title(head)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='best')
+    for ax in axes[1]:
+        ax.set_xlabel('t [s]')
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
