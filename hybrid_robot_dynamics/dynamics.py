@@ -50,7 +50,7 @@ MIN_SINGULAR_VALUE = 1e-6
 """Poses whose normalised twist Jacobian has a smallest singular value below this are
 singular (:class:`SingularConfigurationError`)."""
 
-BATCH_CHUNK = 2048
+BATCH_CHUNK = 4096
 """Samples processed per pass of the batch kernel (keeps temporaries in cache)."""
 
 
@@ -246,13 +246,11 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     except (TypeError, ValueError):
         _raise_shape_error_one(fields, quaternion)
         raise  # pragma: no cover - _raise_shape_error_one always raises
-    isfinite = math.isfinite
-    for name, vals in zip(PlatformState.FIELDS,
-                          ((Gx, Gy, Gz), (vGx, vGy, vGz), (aGx, aGy, aGz), (qx, qy, qz, qw),
-                           (wx, wy, wz), (ex, ey, ez))):
-        if not (isfinite(vals[0]) and isfinite(vals[1]) and isfinite(vals[2])
-                and isfinite(vals[-1])):
-            raise StateError(name, list(vals), 'not finite', sample=0)
+    # one sum is finite exactly when every term is (an overflow to inf is caught as well)
+    if not math.isfinite(Gx + Gy + Gz + vGx + vGy + vGz + aGx + aGy + aGz + qx + qy + qz + qw
+                         + wx + wy + wz + ex + ey + ez):
+        _raise_not_finite_one(((Gx, Gy, Gz), (vGx, vGy, vGz), (aGx, aGy, aGz),
+                               (qx, qy, qz, qw), (wx, wy, wz), (ex, ey, ez)))
     qn = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     if abs(qn - 1.0) > QUATERNION_NORM_TOL:
         raise StateError('quaternion', [qx, qy, qz, qw],
@@ -273,16 +271,16 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
 
     k = _leg_constants(model)
     sqrt = math.sqrt
-    b = model.base_offsets.tolist()
-    p = model.platform_offsets.tolist()
+    b = model.base_offsets_list
+    p = model.platform_offsets_list
     h = model.h
     L0 = model.L0
     lo, hi = model.stroke_min, model.stroke_max
     lam = [0.0] * 6
     vel = [0.0] * 6
-    ux = [0.0] * 6
-    uy = [0.0] * 6
-    uz = [0.0] * 6
+    ux = [0.0] * 3
+    uy = [0.0] * 3
+    uz = [0.0] * 3
     # translation load on G: both platforms
     mp = model.mp_lower + model.mp_upper
     gx, gy, gz = model.gravity
@@ -322,10 +320,10 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
             _raise_vertical(i, rho, 0)
         lam[i] = lam_i
         vel[i] = Ld
-        ux[i] = u_x
-        uy[i] = u_y
-        uz[i] = u_z
         if i < 3:
+            ux[i] = u_x
+            uy[i] = u_y
+            uz[i] = u_z
             FGx += Wx
             FGy += Wy
             FGz += Wz
@@ -342,7 +340,6 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
             az_[j] = qjx * u_y - qjy * u_x
     # upper platform: Q (Jp eps_p + omega_p x Jp omega_p), eps_p = Q^T eps, omega_p = Q^T omega
     J1, J2, J3 = model.platform_inertia
-    mpu = model.mp_upper  # noqa: F841  (its force is in FG already)
     op1 = Q00 * wx + Q10 * wy + Q20 * wz
     op2 = Q01 * wx + Q11 * wy + Q21 * wz
     op3 = Q02 * wx + Q12 * wy + Q22 * wz
@@ -392,11 +389,15 @@ def _solve3_float(cx, cy, cz, Fx, Fy, Fz):
 
 
 def _gram_eigs_float(cx, cy, cz, scale):
-    """Largest and smallest eigenvalue of scale * (J J^T), J's rows c_k."""
-    g = [[scale * (cx[i] * cx[j] + cy[i] * cy[j] + cz[i] * cz[j]) for j in range(3)]
-         for i in range(3)]
-    return _sym3_extreme_eigs(math.sqrt, math.acos, math.cos, _fclip, g[0][0], g[1][1],
-                              g[2][2], g[0][1], g[0][2], g[1][2])
+    """Largest and smallest eigenvalue of scale * (J J^T), J's rows c_k = (cx[k], cy[k], cz[k])."""
+    x0, x1, x2 = cx
+    y0, y1, y2 = cy
+    z0, z1, z2 = cz
+    return _sym3_extreme_eigs(
+        math.sqrt, math.acos, math.cos, _fclip,
+        scale * (x0 * x0 + y0 * y0 + z0 * z0), scale * (x1 * x1 + y1 * y1 + z1 * z1),
+        scale * (x2 * x2 + y2 * y2 + z2 * z2), scale * (x0 * x1 + y0 * y1 + z0 * z1),
+        scale * (x0 * x2 + y0 * y2 + z0 * z2), scale * (x1 * x2 + y1 * y2 + z1 * z2))
 
 
 def _raise_stroke(leg: int, lam: float, lo: float, hi: float, sample: int):
@@ -419,6 +420,13 @@ def _raise_singular(lower: bool, smin: float, sample: int):
         f'singular pose: the normalised actuator Jacobian of legs '
         f'{"A, B, C" if lower else "D, E, F"} has smallest singular value {smin:.3g} '
         f'(< {MIN_SINGULAR_VALUE:g})', sample=sample, leg='ABC' if lower else 'DEF')
+
+
+def _raise_not_finite_one(values):
+    for name, vals in zip(PlatformState.FIELDS, values):
+        if not all(math.isfinite(v) for v in vals):
+            raise StateError(name, list(vals), 'not finite', sample=0)
+    raise StateError('state', values, 'too large: the sum of the values overflows', sample=0)
 
 
 def _raise_shape_error_one(fields, quaternion):
@@ -491,20 +499,23 @@ def inverse_dynamics(model: RobotModel, state: PlatformState) -> DynamicsResult:
 
 
 def _batch_chunk(model, k, arrays, out, offset):
-    G, vG, aG, q, w, e = arrays
+    """One cache-sized chunk. Work arrays are laid out (3 legs, n samples) so that every
+    elementwise operation runs over contiguous rows."""
+    G, vG, aG, q, w, e = (np.ascontiguousarray(a.T) for a in arrays)
     lam, vel, force, power, smin_out, cond_out = out
     sqrt = np.sqrt
     b = model.base_offsets
     p = model.platform_offsets
-    Gx, Gy, Gz = G[:, 0:1], G[:, 1:2], G[:, 2:3]
-    vGx, vGy, vGz = vG[:, 0:1], vG[:, 1:2], vG[:, 2:3]
-    aGx, aGy, aGz = aG[:, 0:1], aG[:, 1:2], aG[:, 2:3]
-    # lower legs (n, 3)
-    lower = _leg_loads(sqrt, k, Gx + (p[:3, 0] - b[:3, 0]), Gy + (p[:3, 1] - b[:3, 1]),
-                       np.broadcast_to(Gz, (Gz.shape[0], 3)), vGx, vGy, vGz, aGx, aGy, aGz,
-                       0.0, 0.0, 0.0)
-    # upper legs: q_j = Q p_j (n, 3)
-    qx, qy, qz, qw = q[:, 0:1], q[:, 1:2], q[:, 2:3], q[:, 3:4]
+    col = np.newaxis
+    Gx, Gy, Gz = G
+    vGx, vGy, vGz = vG
+    aGx, aGy, aGz = aG
+    # lower legs (3, n)
+    lower = _leg_loads(sqrt, k, Gx + (p[:3, 0] - b[:3, 0])[:, col],
+                       Gy + (p[:3, 1] - b[:3, 1])[:, col], np.broadcast_to(Gz, (3, Gz.size)),
+                       vGx, vGy, vGz, aGx, aGy, aGz, 0.0, 0.0, 0.0)
+    # upper legs: q_j = Q p_j (3, n)
+    qx, qy, qz, qw = q
     Q00 = 1 - 2 * (qy * qy + qz * qz)
     Q01 = 2 * (qx * qy - qz * qw)
     Q02 = 2 * (qx * qz + qy * qw)
@@ -514,34 +525,34 @@ def _batch_chunk(model, k, arrays, out, offset):
     Q20 = 2 * (qx * qz - qy * qw)
     Q21 = 2 * (qy * qz + qx * qw)
     Q22 = 1 - 2 * (qx * qx + qy * qy)
-    px, py = p[3:, 0], p[3:, 1]
+    px, py = p[3:, 0][:, col], p[3:, 1][:, col]
     qjx = Q00 * px + Q01 * py
     qjy = Q10 * px + Q11 * py
     qjz = Q20 * px + Q21 * py
-    wx, wy, wz = w[:, 0:1], w[:, 1:2], w[:, 2:3]
-    ex, ey, ez = e[:, 0:1], e[:, 1:2], e[:, 2:3]
+    wx, wy, wz = w
+    ex, ey, ez = e
     vx = wy * qjz - wz * qjy
     vy = wz * qjx - wx * qjz
     vz = wx * qjy - wy * qjx
     ddx = ey * qjz - ez * qjy + wy * vz - wz * vy
     ddy = ez * qjx - ex * qjz + wz * vx - wx * vz
     ddz = ex * qjy - ey * qjx + wx * vy - wy * vx
-    upper = _leg_loads(sqrt, k, qjx - b[3:, 0], qjy - b[3:, 1], model.h + qjz, vx, vy, vz,
-                       ddx, ddy, ddz, aGx, aGy, aGz)
+    upper = _leg_loads(sqrt, k, qjx - b[3:, 0][:, col], qjy - b[3:, 1][:, col],
+                       model.h + qjz, vx, vy, vz, ddx, ddy, ddz, aGx, aGy, aGz)
     Ll, Ldl, uxl, uyl, uzl, Wxl, Wyl, Wzl, _, _, _, rhol = lower
     Lu, Ldu, uxu, uyu, uzu, Wxu, Wyu, Wzu, Txu, Tyu, Tzu, rhou = upper
 
-    lam[:, :3] = Ll - model.L0
-    lam[:, 3:] = Lu - model.L0
-    _check_workspace(model, lam, np.concatenate([rhol, rhou], axis=1), offset)
-    vel[:, :3] = Ldl
-    vel[:, 3:] = Ldu
+    lam[:, :3] = (Ll - model.L0).T
+    lam[:, 3:] = (Lu - model.L0).T
+    _check_workspace(model, lam, np.concatenate([rhol, rhou]).T, offset)
+    vel[:, :3] = Ldl.T
+    vel[:, 3:] = Ldu.T
 
     mp = model.mp_lower + model.mp_upper
     gx, gy, gz = model.gravity
-    FGx = mp * (aGx[:, 0] - gx) + Wxl.sum(axis=1) + Txu.sum(axis=1)
-    FGy = mp * (aGy[:, 0] - gy) + Wyl.sum(axis=1) + Tyu.sum(axis=1)
-    FGz = mp * (aGz[:, 0] - gz) + Wzl.sum(axis=1) + Tzu.sum(axis=1)
+    FGx = mp * (aGx - gx) + _sum3(Wxl) + _sum3(Txu)
+    FGy = mp * (aGy - gy) + _sum3(Wyl) + _sum3(Tyu)
+    FGz = mp * (aGz - gz) + _sum3(Wzl) + _sum3(Tzu)
     J1, J2, J3 = model.platform_inertia
     op1 = Q00 * wx + Q10 * wy + Q20 * wz
     op2 = Q01 * wx + Q11 * wy + Q21 * wz
@@ -552,15 +563,15 @@ def _batch_chunk(model, k, arrays, out, offset):
     m1_ = J1 * ep1 + (J3 - J2) * op2 * op3
     m2_ = J2 * ep2 + (J1 - J3) * op3 * op1
     m3_ = J3 * ep3 + (J2 - J1) * op1 * op2
-    MHx = (Q00 * m1_ + Q01 * m2_ + Q02 * m3_)[:, 0] + (qjy * Wzu - qjz * Wyu).sum(axis=1)
-    MHy = (Q10 * m1_ + Q11 * m2_ + Q12 * m3_)[:, 0] + (qjz * Wxu - qjx * Wzu).sum(axis=1)
-    MHz = (Q20 * m1_ + Q21 * m2_ + Q22 * m3_)[:, 0] + (qjx * Wyu - qjy * Wxu).sum(axis=1)
+    MHx = Q00 * m1_ + Q01 * m2_ + Q02 * m3_ + _sum3(qjy * Wzu - qjz * Wyu)
+    MHy = Q10 * m1_ + Q11 * m2_ + Q12 * m3_ + _sum3(qjz * Wxu - qjx * Wzu)
+    MHz = Q20 * m1_ + Q21 * m2_ + Q22 * m3_ + _sum3(qjx * Wyu - qjy * Wxu)
     # columns of the rotation block: a_j = q_j x u_j
     axu = qjy * uzu - qjz * uyu
     ayu = qjz * uxu - qjx * uzu
     azu = qjx * uyu - qjy * uxu
-    force[:, :3] = _solve3_array(uxl, uyl, uzl, FGx, FGy, FGz)
-    force[:, 3:] = _solve3_array(axu, ayu, azu, MHx, MHy, MHz)
+    force[:, :3] = _solve3_array(uxl, uyl, uzl, FGx, FGy, FGz).T
+    force[:, 3:] = _solve3_array(axu, ayu, azu, MHx, MHy, MHz).T
     np.multiply(force, vel, out=power)
     emax_l, emin_l = _gram_eigs_array(uxl, uyl, uzl, 1.0)
     emax_u, emin_u = _gram_eigs_array(axu, ayu, azu, 1.0 / (model.r * model.r))
@@ -572,6 +583,10 @@ def _batch_chunk(model, k, arrays, out, offset):
         _raise_singular(bool(emin_l[i] <= emin_u[i]), float(smin[i]), offset + i)
     smin_out[:] = smin
     cond_out[:] = np.sqrt(np.maximum(emax_l, emax_u)) / smin
+
+
+def _sum3(a):
+    return a[0] + a[1] + a[2]
 
 
 def _check_workspace(model, lam, rho, offset):
@@ -587,27 +602,28 @@ def _check_workspace(model, lam, rho, offset):
 
 
 def _solve3_array(cx, cy, cz, Fx, Fy, Fz):
-    """Batch Cramer solve of sum_k f_k c_k = F; c components (n, 3), F components (n,)."""
-    c12x = cy[:, 1] * cz[:, 2] - cz[:, 1] * cy[:, 2]
-    c12y = cz[:, 1] * cx[:, 2] - cx[:, 1] * cz[:, 2]
-    c12z = cx[:, 1] * cy[:, 2] - cy[:, 1] * cx[:, 2]
-    c20x = cy[:, 2] * cz[:, 0] - cz[:, 2] * cy[:, 0]
-    c20y = cz[:, 2] * cx[:, 0] - cx[:, 2] * cz[:, 0]
-    c20z = cx[:, 2] * cy[:, 0] - cy[:, 2] * cx[:, 0]
-    c01x = cy[:, 0] * cz[:, 1] - cz[:, 0] * cy[:, 1]
-    c01y = cz[:, 0] * cx[:, 1] - cx[:, 0] * cz[:, 1]
-    c01z = cx[:, 0] * cy[:, 1] - cy[:, 0] * cx[:, 1]
-    det = cx[:, 0] * c12x + cy[:, 0] * c12y + cz[:, 0] * c12z
+    """Batch Cramer solve of sum_k f_k c_k = F; c components (3, n), F components (n,);
+    returns (3, n)."""
+    c12x = cy[1] * cz[2] - cz[1] * cy[2]
+    c12y = cz[1] * cx[2] - cx[1] * cz[2]
+    c12z = cx[1] * cy[2] - cy[1] * cx[2]
+    c20x = cy[2] * cz[0] - cz[2] * cy[0]
+    c20y = cz[2] * cx[0] - cx[2] * cz[0]
+    c20z = cx[2] * cy[0] - cy[2] * cx[0]
+    c01x = cy[0] * cz[1] - cz[0] * cy[1]
+    c01y = cz[0] * cx[1] - cx[0] * cz[1]
+    c01z = cx[0] * cy[1] - cy[0] * cx[1]
+    det = cx[0] * c12x + cy[0] * c12y + cz[0] * c12z
     with np.errstate(divide='ignore', invalid='ignore'):
         idet = 1.0 / det
     return np.stack([(Fx * c12x + Fy * c12y + Fz * c12z) * idet,
                      (Fx * c20x + Fy * c20y + Fz * c20z) * idet,
-                     (Fx * c01x + Fy * c01y + Fz * c01z) * idet], axis=1)
+                     (Fx * c01x + Fy * c01y + Fz * c01z) * idet])
 
 
 def _gram_eigs_array(cx, cy, cz, scale):
     def dot(i, j):
-        return scale * (cx[:, i] * cx[:, j] + cy[:, i] * cy[:, j] + cz[:, i] * cz[:, j])
+        return scale * (cx[i] * cx[j] + cy[i] * cy[j] + cz[i] * cz[j])
     return _sym3_extreme_eigs(np.sqrt, np.arccos, np.cos, np.clip, dot(0, 0), dot(1, 1),
                               dot(2, 2), dot(0, 1), dot(0, 2), dot(1, 2))
 

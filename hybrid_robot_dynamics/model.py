@@ -64,6 +64,8 @@ class RobotModel:
     gravity: tuple[float, float, float]
     base_offsets: np.ndarray = field(repr=False)
     platform_offsets: np.ndarray = field(repr=False)
+    base_offsets_list: tuple = field(repr=False, default=())
+    platform_offsets_list: tuple = field(repr=False, default=())
 
     @property
     def stroke_min(self) -> float:
@@ -164,7 +166,9 @@ def build_model(overrides: Mapping[str, Any] | None = None,
         mp_lower=p['inertia.lower_platform_mass'], mp_upper=p['inertia.upper_platform_mass'],
         cross_inertia_z=p['inertia.cross_diagonal'][2], leg_inertia_unw=leg_unw,
         platform_inertia=tuple(p['inertia.upper_platform_diagonal']),
-        gravity=tuple(p['gravity']), base_offsets=base_off, platform_offsets=plat_off)
+        gravity=tuple(p['gravity']), base_offsets=base_off, platform_offsets=plat_off,
+        base_offsets_list=tuple(map(tuple, base_off.tolist())),
+        platform_offsets_list=tuple(map(tuple, plat_off.tolist())))
 
 
 def default_model() -> RobotModel:

@@ -1,0 +1,93 @@
+#!/usr/bin/env python3
+"""Speed of the inverse-dynamics library, next to bare 6x6 solves measured in the same run.
+
+Prints the figures, the command that made them, and, last, one JSON line with
+``single_sample_us_median``, ``batch_samples_per_s`` and ``solve6_us_median`` (plus the
+ratios). Usage: ``.venv/bin/python bench/bench_dynamics.py [--batch 100000] [--repeats 7]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
+
+from hybrid_robot_dynamics import build_model, inverse_dynamics, inverse_dynamics_one  # noqa: E402
+from hybrid_robot_dynamics.trajectories import scenario_state, time_grid  # noqa: E402
+
+
+def _median_us(fn, n_inner: int, repeats: int) -> float:
+    """Median over ``repeats`` rounds of the mean time of ``n_inner`` calls, in us."""
+    rounds = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n_inner):
+            fn()
+        rounds.append((time.perf_counter() - t0) / n_inner * 1e6)
+    return statistics.median(rounds)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--batch', type=int, default=100_000, help='batch size (100000)')
+    ap.add_argument('--repeats', type=int, default=7, help='timing rounds (7)')
+    ap.add_argument('--inner', type=int, default=2000, help='single calls per round (2000)')
+    args = ap.parse_args()
+
+    model = build_model()
+    t = time_grid(3.0 / (args.batch - 1), 3.0)[:args.batch]
+    state = scenario_state('general', t, model.h)
+    i = len(t) // 3
+    one = tuple(getattr(state, f)[i].tolist() for f in state.FIELDS)
+
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((6, 6)) + 6 * np.eye(6)
+    b = rng.standard_normal(6)
+    solve6 = _median_us(lambda: np.linalg.solve(A, b), args.inner, args.repeats)
+    single = _median_us(lambda: inverse_dynamics_one(model, *one), args.inner, args.repeats)
+
+    Ab = np.broadcast_to(A, (args.batch, 6, 6)).copy()
+    bb = rng.standard_normal((args.batch, 6, 1))
+    batch_solve_s = min(_timed(lambda: np.linalg.solve(Ab, bb)) for _ in range(3))
+    inverse_dynamics(model, state)  # warm-up
+    batch_s = min(_timed(lambda: inverse_dynamics(model, state)) for _ in range(args.repeats))
+    batch_rate = args.batch / batch_s
+    solve_rate = args.batch / batch_solve_s
+
+    cmd = 'python ' + ' '.join([os.path.relpath(__file__)] + sys.argv[1:])
+    print(f'command: {cmd}')
+    print(f'machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, '
+          f'numpy {np.__version__}, python {platform.python_version()}, '
+          f'load {os.getloadavg()[0]:.2f}')
+    print(f'one sample (inverse_dynamics_one): median {single:8.2f} us '
+          f'= {single / solve6:5.2f} x one bare 6x6 np.linalg.solve ({solve6:.2f} us)')
+    print(f'batch of {args.batch} (inverse_dynamics): {batch_rate:12,.0f} samples/s '
+          f'({1e6 / batch_rate:.3f} us/sample) = {batch_s / batch_solve_s:5.2f} x the time '
+          f'of a batched 6x6 np.linalg.solve per sample ({solve_rate:,.0f} solves/s)')
+    print(json.dumps({
+        'single_sample_us_median': round(single, 3),
+        'batch_samples_per_s': round(batch_rate),
+        'solve6_us_median': round(solve6, 3),
+        'single_over_solve6': round(single / solve6, 3),
+        'batch_solve6_per_s': round(solve_rate),
+        'batch_time_over_batched_solve': round(batch_s / batch_solve_s, 3),
+    }))
+    return 0
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
