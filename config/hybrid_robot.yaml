@@ -12,6 +12,7 @@
       joint_offset_angle: 0.5235987755982988  # nu = pi/6, rad
       cylinder_length: 1.0          # l2, m
       piston_length: 0.6            # l3, m
+      lower_first_axis: vertical    # "vertical" (paper; needs the yaw lock) or "tangential"
     inertia:
       reference: joint              # "joint" (about S1 / S3, the paper's reading) or "com"
       cross_mass: 0.0               # m1, kg
@@ -24,3 +25,9 @@
       upper_platform_mass: 5.0      # kg
       upper_platform_diagonal: [0.6, 0.6, 1.2] # Jp about H in the platform frame, kg m^2
     gravity: [0.0, 0.0, -9.81]      # m/s^2, base frame
+    limits:                         # one value shared by all legs, or six (A..F)
+      stroke_min: [0.0]             # m; equal to stroke_max: no limit beyond the cylinder
+      stroke_max: [0.0]             # m
+      max_speed: [0.0]              # m/s; 0: no limit
+      max_force: [0.0]              # N; 0: no limit
+      min_singular_value: 0.0       # normalised J_lambda margin; 0: none

@@ -94,7 +94,9 @@ class DynamicsResult:
     """Outputs for N samples. ``displacement`` lambda (N, 6) m; ``velocity`` v (N, 6) m/s;
     ``force`` f (N, 6) N (> 0 pushes the leg longer); ``power`` P = f v (N, 6) W;
     ``min_singular_value`` (N,) and ``condition`` (N,) of the normalised twist Jacobian
-    (angular columns divided by the platform radius r)."""
+    (angular columns divided by the platform radius r); ``lock_torque`` tau_lock (N,) N m,
+    the moment about +z the translation lock exerts on the lower platform (MODEL.md; zero
+    when ``geometry.lower_first_axis`` is ``tangential``, whose legs hold the yaw)."""
 
     displacement: np.ndarray
     velocity: np.ndarray
@@ -102,6 +104,7 @@ class DynamicsResult:
     power: np.ndarray
     min_singular_value: np.ndarray
     condition: np.ndarray
+    lock_torque: np.ndarray
 
 
 class SampleResult(NamedTuple):
@@ -114,6 +117,7 @@ class SampleResult(NamedTuple):
     power: tuple
     min_singular_value: float
     condition: float
+    lock_torque: float
 
 
 # ---------------------------------------------------------------------------------------------
@@ -126,14 +130,15 @@ def _leg_constants(model: RobotModel) -> tuple:
             model.l2 / 2, model.l3 / 2)
 
 
-def _leg_loads(sqrt, k, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
+def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
     """Loads of one leg (or of arrays of legs) from its end-point motion.
 
-    d = S4 - S1 (dx, dy, dz), its rate d_dot (vx, vy, vz) and acceleration d_ddot
-    (ax, ay, az); b = acceleration of S1 (bx, by, bz). Returns
-    ``(L, L_dot, u, W, T, rho)`` flattened to components: leg length and rate, axis u, the
-    load W the leg passes to S4 (its share of the generalized force of a motion of S4), the
-    leg's total inertia-plus-gravity force T, and rho = |z x u|.
+    (kx, ky, kz): the unit first axis of the leg's base U joint (the base-frame vertical z for
+    every leg of the paper's robot; the cross turns about it). d = S4 - S1 (dx, dy, dz), its
+    rate d_dot (vx, vy, vz) and acceleration d_ddot (ax, ay, az); b = acceleration of S1
+    (bx, by, bz). Returns ``(L, L_dot, u, W, T, rho)`` flattened to components: leg length
+    and rate, axis u, the load W the leg passes to S4 (its share of the generalized force of a
+    motion of S4), the leg's total inertia-plus-gravity force T, and rho = |k x u|.
     """
     m1, m2, m3, Au, An, Aw, J1z, gx, gy, gz, hl2, hl3 = k
     L = sqrt(dx * dx + dy * dy + dz * dz)
@@ -150,26 +155,31 @@ def _leg_loads(sqrt, k, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
     uddx = (ax - Ldd * ux - t * udx) * iL
     uddy = (ay - Ldd * uy - t * udy) * iL
     uddz = (az - Ldd * uz - t * udz) * iL
-    rho = sqrt(ux * ux + uy * uy)
+    # leg frame: n = k x u / rho, w = u x n = (k - (k.u) u) / rho
+    ua = kx * ux + ky * uy + kz * uz
+    cx = ky * uz - kz * uy
+    cy = kz * ux - kx * uz
+    cz = kx * uy - ky * ux
+    rho = sqrt(cx * cx + cy * cy + cz * cz)
     ir = 1.0 / rho
-    # leg frame: n = z x u / rho (horizontal), w = u x n
-    nx = -uy * ir
-    ny = ux * ir
-    wx = -uz * ux * ir
-    wy = -uz * uy * ir
-    wz = rho
-    un = nx * udx + ny * udy
+    nx = cx * ir
+    ny = cy * ir
+    nz = cz * ir
+    wx = (kx - ua * ux) * ir
+    wy = (ky - ua * uy) * ir
+    wz = (kz - ua * uz) * ir
+    un = nx * udx + ny * udy + nz * udz
     uw = wx * udx + wy * udy + wz * udz
-    n_udd = nx * uddx + ny * uddy
+    n_udd = nx * uddx + ny * uddy + nz * uddz
     w_udd = wx * uddx + wy * uddy + wz * uddz
-    # azimuth rate and acceleration of the cross (about z)
+    # rate and acceleration of the cross about k
     phid = un * ir
-    phidd = (n_udd + 2.0 * un * uz * uw * ir) * ir
+    phidd = (n_udd + 2.0 * un * ua * uw * ir) * ir
     # leg angular velocity / acceleration in the leg frame [u, n, w]
-    om_u = uz * phid
+    om_u = ua * phid
     om_n = -uw
     om_w = un
-    ep_u = uw * un + uz * phidd
+    ep_u = uw * un + ua * phidd
     ep_n = om_u * un - w_udd
     ep_w = n_udd + om_u * uw
     # Euler's equations for the summed central inertias of cylinder and piston
@@ -190,15 +200,15 @@ def _leg_loads(sqrt, k, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
     Ty = m1 * ey + F2y + F3y
     Tz = m1 * ez + F2z + F3z
     # load at S4 in the leg frame
-    F3n = F3x * nx + F3y * ny
+    F3n = F3x * nx + F3y * ny + F3z * nz
     F3w = F3x * wx + F3y * wy + F3z * wz
     Wu = F3x * ux + F3y * uy + F3z * uz
-    Wn = F3n + (hl2 * (F2x * nx + F2y * ny) - hl3 * F3n + Mw
-                + (uz * Mu + J1z * phidd) * ir) * iL
+    Wn = F3n + (hl2 * (F2x * nx + F2y * ny + F2z * nz) - hl3 * F3n + Mw
+                + (ua * Mu + J1z * phidd) * ir) * iL
     Ww = F3w + (hl2 * (F2x * wx + F2y * wy + F2z * wz) - hl3 * F3w - Mn) * iL
     Wx = Wu * ux + Wn * nx + Ww * wx
     Wy = Wu * uy + Wn * ny + Ww * wy
-    Wz = Wu * uz + Ww * wz
+    Wz = Wu * uz + Wn * nz + Ww * wz
     return L, Ld, ux, uy, uz, Wx, Wy, Wz, Tx, Ty, Tz, rho
 
 
@@ -291,14 +301,21 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     ax_ = [0.0] * 3
     ay_ = [0.0] * 3
     az_ = [0.0] * 3
+    # lock moment: F_psi and d lambda / d psi (a yaw psi of the lower platform about the
+    # vertical through G turns the lower legs' S4 and the upper legs' S1)
+    Fpsi = 0.0
+    dpsi = [0.0] * 6
+    axes = model.first_axes_list
     for i in range(6):
         px, py, _ = p[i]
         bx0, by0, _ = b[i]
+        kx, ky, kz = axes[i]
         if i < 3:
             dx = Gx + px - bx0
             dy = Gy + py - by0
             dz = Gz
-            r = _leg_loads(sqrt, k, dx, dy, dz, vGx, vGy, vGz, aGx, aGy, aGz, 0.0, 0.0, 0.0)
+            r = _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vGx, vGy, vGz, aGx, aGy, aGz,
+                           0.0, 0.0, 0.0)
         else:
             qjx = Q00 * px + Q01 * py
             qjy = Q10 * px + Q11 * py
@@ -310,7 +327,7 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
             ddx = ey * qjz - ez * qjy + wy * vz - wz * vy
             ddy = ez * qjx - ex * qjz + wz * vx - wx * vz
             ddz = ex * qjy - ey * qjx + wx * vy - wy * vx
-            r = _leg_loads(sqrt, k, qjx - bx0, qjy - by0, h + qjz, vx, vy, vz,
+            r = _leg_loads(sqrt, k, kx, ky, kz, qjx - bx0, qjy - by0, h + qjz, vx, vy, vz,
                            ddx, ddy, ddz, aGx, aGy, aGz)
         L, Ld, u_x, u_y, u_z, Wx, Wy, Wz, Tx, Ty, Tz, rho = r
         lam_i = L - L0
@@ -327,6 +344,8 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
             FGx += Wx
             FGy += Wy
             FGz += Wz
+            Fpsi += Wy * px - Wx * py
+            dpsi[i] = u_y * px - u_x * py
         else:
             FGx += Tx
             FGy += Ty
@@ -334,6 +353,8 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
             MHx += qjy * Wz - qjz * Wy
             MHy += qjz * Wx - qjx * Wz
             MHz += qjx * Wy - qjy * Wx
+            Fpsi += (Ty - Wy) * bx0 - (Tx - Wx) * by0
+            dpsi[i] = u_x * by0 - u_y * bx0
             j = i - 3
             ax_[j] = qjy * u_z - qjz * u_y
             ay_[j] = qjz * u_x - qjx * u_z
@@ -364,9 +385,13 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     if smin < MIN_SINGULAR_VALUE:
         _raise_singular(emin_l <= emin_u, smin, 0)
     force = (fl[0], fl[1], fl[2], fu[0], fu[1], fu[2])
+    if model.lower_yaw_free:
+        tau = Fpsi - sum(force[i] * dpsi[i] for i in range(6))
+    else:
+        tau = 0.0
     return SampleResult(tuple(lam), tuple(vel), force,
                         tuple(force[i] * vel[i] for i in range(6)), smin,
-                        math.sqrt(emax) / smin)
+                        math.sqrt(emax) / smin, tau)
 
 
 def _solve3_float(cx, cy, cz, Fx, Fy, Fz):
@@ -489,7 +514,7 @@ def inverse_dynamics(model: RobotModel, state: PlatformState) -> DynamicsResult:
     """
     arrays = validate_state(state)
     n = arrays[0].shape[0]
-    out = [np.empty((n, 6)) for _ in range(4)] + [np.empty(n), np.empty(n)]
+    out = [np.empty((n, 6)) for _ in range(4)] + [np.empty(n), np.empty(n), np.empty(n)]
     k = _leg_constants(model)
     for start in range(0, n, BATCH_CHUNK):
         stop = min(n, start + BATCH_CHUNK)
@@ -502,7 +527,7 @@ def _batch_chunk(model, k, arrays, out, offset):
     """One cache-sized chunk. Work arrays are laid out (3 legs, n samples) so that every
     elementwise operation runs over contiguous rows."""
     G, vG, aG, q, w, e = (np.ascontiguousarray(a.T) for a in arrays)
-    lam, vel, force, power, smin_out, cond_out = out
+    lam, vel, force, power, smin_out, cond_out, tau_out = out
     sqrt = np.sqrt
     b = model.base_offsets
     p = model.platform_offsets
@@ -511,7 +536,10 @@ def _batch_chunk(model, k, arrays, out, offset):
     vGx, vGy, vGz = vG
     aGx, aGy, aGz = aG
     # lower legs (3, n)
-    lower = _leg_loads(sqrt, k, Gx + (p[:3, 0] - b[:3, 0])[:, col],
+    kax = model.first_axes[:, 0][:, col]
+    kay = model.first_axes[:, 1][:, col]
+    kaz = model.first_axes[:, 2][:, col]
+    lower = _leg_loads(sqrt, k, kax[:3], kay[:3], kaz[:3], Gx + (p[:3, 0] - b[:3, 0])[:, col],
                        Gy + (p[:3, 1] - b[:3, 1])[:, col], np.broadcast_to(Gz, (3, Gz.size)),
                        vGx, vGy, vGz, aGx, aGy, aGz, 0.0, 0.0, 0.0)
     # upper legs: q_j = Q p_j (3, n)
@@ -537,7 +565,8 @@ def _batch_chunk(model, k, arrays, out, offset):
     ddx = ey * qjz - ez * qjy + wy * vz - wz * vy
     ddy = ez * qjx - ex * qjz + wz * vx - wx * vz
     ddz = ex * qjy - ey * qjx + wx * vy - wy * vx
-    upper = _leg_loads(sqrt, k, qjx - b[3:, 0][:, col], qjy - b[3:, 1][:, col],
+    upper = _leg_loads(sqrt, k, kax[3:], kay[3:], kaz[3:], qjx - b[3:, 0][:, col],
+                       qjy - b[3:, 1][:, col],
                        model.h + qjz, vx, vy, vz, ddx, ddy, ddz, aGx, aGy, aGz)
     Ll, Ldl, uxl, uyl, uzl, Wxl, Wyl, Wzl, _, _, _, rhol = lower
     Lu, Ldu, uxu, uyu, uzu, Wxu, Wyu, Wzu, Txu, Tyu, Tzu, rhou = upper
@@ -583,6 +612,17 @@ def _batch_chunk(model, k, arrays, out, offset):
         _raise_singular(bool(emin_l[i] <= emin_u[i]), float(smin[i]), offset + i)
     smin_out[:] = smin
     cond_out[:] = np.sqrt(np.maximum(emax_l, emax_u)) / smin
+    if model.lower_yaw_free:
+        # tau_lock = F_psi - sum_k f_k d lambda_k / d psi (see inverse_dynamics_one)
+        pxl, pyl = p[:3, 0][:, col], p[:3, 1][:, col]
+        bxu, byu = b[3:, 0][:, col], b[3:, 1][:, col]
+        fl = force[:, :3].T
+        fu = force[:, 3:].T
+        tau_out[:] = (_sum3(Wyl * pxl - Wxl * pyl - fl * (uyl * pxl - uxl * pyl))
+                      + _sum3((Tyu - Wyu) * bxu - (Txu - Wxu) * byu
+                              - fu * (uxu * byu - uyu * bxu)))
+    else:
+        tau_out[:] = 0.0
 
 
 def _sum3(a):

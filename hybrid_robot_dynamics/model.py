@@ -37,6 +37,14 @@ class RobotModel:
     ``platform_offsets`` (6, 3): S4 relative to G (legs A-C, base frame) or to H (legs D-F,
     upper-platform frame).
 
+    ``first_axes`` (6, 3): unit first axis of each leg's base U joint, base frame (z for all
+    legs, or tangential for the lower legs when ``geometry.lower_first_axis`` is
+    ``tangential``); ``lower_yaw_free``: the lower legs do not resist yaw (vertical axes), so
+    the translation lock carries tau_lock.
+    Limits (``limits.*``, expanded per leg): ``stroke_limits`` (6, 2) [min, max] of lambda
+    (-inf, inf where disabled), ``speed_limits`` (6,) and ``force_limits`` (6,) (inf where
+    disabled), ``min_singular_value_limit``.
+
     Leg inertia: cylinder and piston share the leg's rotation, so their *central* inertias are
     summed in the leg frame [u, n, u x n]: ``leg_inertia_unw`` = (axial, about n, about u x n).
     ``cross_inertia_z`` is J1 about z (the only axis the cross turns about).
@@ -66,6 +74,13 @@ class RobotModel:
     platform_offsets: np.ndarray = field(repr=False)
     base_offsets_list: tuple = field(repr=False, default=())
     platform_offsets_list: tuple = field(repr=False, default=())
+    first_axes: np.ndarray = field(repr=False, default=None)
+    first_axes_list: tuple = field(repr=False, default=())
+    lower_yaw_free: bool = True
+    stroke_limits: np.ndarray = field(repr=False, default=None)
+    speed_limits: np.ndarray = field(repr=False, default=None)
+    force_limits: np.ndarray = field(repr=False, default=None)
+    min_singular_value_limit: float = 0.0
 
     @property
     def stroke_min(self) -> float:
@@ -153,6 +168,28 @@ def build_model(overrides: Mapping[str, Any] | None = None,
     pis = _central_diagonal('inertia.piston_diagonal', p['inertia.piston_diagonal'], m3,
                             l3 / 2, (0, 1), ref)
     leg_unw = (cyl[0] + pis[2], cyl[1] + pis[0], cyl[2] + pis[1])
+    axis_kind = p['geometry.lower_first_axis']
+    axes = np.zeros((6, 3))
+    axes[:, 2] = 1.0
+    if axis_kind == 'tangential':
+        for k, a in enumerate(AZIMUTHS[:3]):
+            axes[k] = (-math.sin(a), math.cos(a), 0.0)
+    stroke = np.empty((6, 2))
+    stroke[:, 0] = _per_leg(p, 'limits.stroke_min')
+    stroke[:, 1] = _per_leg(p, 'limits.stroke_max')
+    for k in range(6):
+        if stroke[k, 0] > stroke[k, 1]:
+            raise ParameterError('limits.stroke_min', p['limits.stroke_min'],
+                                 f'greater than limits.stroke_max for leg {LEG_NAMES[k]} '
+                                 f'({stroke[k, 0]:g} > {stroke[k, 1]:g})')
+        if stroke[k, 0] == stroke[k, 1]:
+            stroke[k] = (-math.inf, math.inf)
+    speed = _per_leg(p, 'limits.max_speed')
+    force = _per_leg(p, 'limits.max_force')
+    speed[speed == 0.0] = math.inf
+    force[force == 0.0] = math.inf
+    for arr in (axes, stroke, speed, force):
+        arr.setflags(write=False)
     base_off = np.zeros((6, 3))
     plat_off = np.zeros((6, 3))
     for k, a in enumerate(AZIMUTHS):
@@ -168,7 +205,15 @@ def build_model(overrides: Mapping[str, Any] | None = None,
         platform_inertia=tuple(p['inertia.upper_platform_diagonal']),
         gravity=tuple(p['gravity']), base_offsets=base_off, platform_offsets=plat_off,
         base_offsets_list=tuple(map(tuple, base_off.tolist())),
-        platform_offsets_list=tuple(map(tuple, plat_off.tolist())))
+        platform_offsets_list=tuple(map(tuple, plat_off.tolist())),
+        first_axes=axes, first_axes_list=tuple(map(tuple, axes.tolist())),
+        lower_yaw_free=axis_kind == 'vertical', stroke_limits=stroke, speed_limits=speed,
+        force_limits=force, min_singular_value_limit=p['limits.min_singular_value'])
+
+
+def _per_leg(p: Mapping[str, Any], name: str) -> np.ndarray:
+    values = np.array(p[name], dtype=float)
+    return np.repeat(values, 6) if values.size == 1 else values.copy()
 
 
 def default_model() -> RobotModel:

@@ -41,7 +41,7 @@ class ParamSpec:
     low: float | None = None
     high: float | None = None
     low_open: bool = False
-    length: int | None = None
+    length: int | tuple[int, ...] | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = False
 
@@ -56,8 +56,15 @@ class ParamSpec:
             parts.append(f'<= {self.high:g}')
         text = ' and '.join(parts) if parts else 'any finite value'
         if self.length is not None:
-            text = f'{self.length} values, each {text}'
+            text = f'{self._length_text()} values, each {text}'
         return text
+
+    def lengths(self) -> tuple[int, ...]:
+        """Allowed array lengths."""
+        return self.length if isinstance(self.length, tuple) else (self.length,)
+
+    def _length_text(self) -> str:
+        return ' or '.join(str(n) for n in self.lengths())
 
 
 _PI = math.pi
@@ -78,6 +85,11 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
               low=0.0, low_open=True),
     ParamSpec('geometry.piston_length', DOUBLE, 0.6, 'm', 'l3: length of each piston',
               low=0.0, low_open=True),
+    ParamSpec('geometry.lower_first_axis', STRING, 'vertical', '',
+              'first axis of the lower legs\' base U joints: "vertical" (the paper: the legs '
+              'do not resist yaw of the lower platform, an ideal translation lock does, see '
+              'tau_lock) or "tangential" (Tsai-style: horizontal, tangent to the base circle; '
+              'the legs hold the yaw)', choices=('vertical', 'tangential')),
     ParamSpec('inertia.reference', STRING, 'joint', '',
               'point the leg bodies\' inertia tensors are given about: "joint" (S1 for the '
               'cylinder, S3 for the piston; the paper\'s eq. 9) or "com" (central)',
@@ -104,6 +116,23 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
               'Jp: upper-platform inertia about H in the platform frame', low=0.0, length=3),
     ParamSpec('gravity', DOUBLE_ARRAY, [0.0, 0.0, -9.81], 'm/s^2',
               'gravitational acceleration in the base frame', length=3),
+    ParamSpec('limits.stroke_min', DOUBLE_ARRAY, [0.0], 'm',
+              'lowest allowed actuator displacement lambda, shared (1 value) or per leg A..F '
+              '(6 values); a leg whose stroke_min equals its stroke_max has no stroke limit '
+              'beyond its cylinder (the default)', length=(1, 6)),
+    ParamSpec('limits.stroke_max', DOUBLE_ARRAY, [0.0], 'm',
+              'highest allowed actuator displacement lambda, shared or per leg (see '
+              'limits.stroke_min)', length=(1, 6)),
+    ParamSpec('limits.max_speed', DOUBLE_ARRAY, [0.0], 'm/s',
+              'largest allowed actuator speed |v|, shared or per leg; 0 means no limit',
+              low=0.0, length=(1, 6)),
+    ParamSpec('limits.max_force', DOUBLE_ARRAY, [0.0], 'N',
+              'largest allowed actuator force |f|, shared or per leg; 0 means no limit',
+              low=0.0, length=(1, 6)),
+    ParamSpec('limits.min_singular_value', DOUBLE, 0.0, '',
+              'singularity margin: smallest allowed singular value of the normalised '
+              'actuator Jacobian (angular columns divided by r); 0 means no margin (poses '
+              'below 1e-6 are always refused as singular)', low=0.0),
 )
 
 NODE_PARAMETERS: tuple[ParamSpec, ...] = (
@@ -115,6 +144,10 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('on_timeout', STRING, 'stop', '',
               'what to do on timeout: "stop" (publish nothing) or "hold_static" (publish the '
               'static forces at the last valid pose)', choices=('stop', 'hold_static')),
+    ParamSpec('limits.on_violation', STRING, 'reject', '',
+              'a sample beyond a limit (limits.*): "reject" (publish nothing, diagnostics '
+              'ERROR) or "clamp" (forces clamped to limits.max_force, diagnostics WARN)',
+              choices=('reject', 'clamp')),
 )
 
 MODEL_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in MODEL_PARAMETERS)
@@ -157,9 +190,9 @@ def coerce(name: str, value: Any) -> Any:
     if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
         raise ParameterError(name, value, f'expected an array of {p.length} numbers')
     items = list(value)
-    if p.length is not None and len(items) != p.length:
+    if p.length is not None and len(items) not in p.lengths():
         raise ParameterError(name, value,
-                             f'expected {p.length} values, got {len(items)}')
+                             f'expected {p._length_text()} values, got {len(items)}')
     return [_check_number(p, f'{name}[{i}]', v, whole=value) for i, v in enumerate(items)]
 
 
