@@ -47,7 +47,7 @@ def _simulate(args) -> int:
     import numpy as np
 
     from . import report
-    from .dynamics import inverse_dynamics, static_forces
+    from .dynamics import PlatformState, inverse_dynamics
     from .trajectories import scenario_state, time_grid
 
     model = load_model(args.params, args.overrides)
@@ -58,13 +58,16 @@ def _simulate(args) -> int:
     state = scenario_state(args.scenario, t, model.h)
     result = inverse_dynamics(model, state)
     report.write_csv(args.csv, t, result.displacement, result.velocity, result.force,
-                     result.power)
-    static = static_forces(model, state.position[:1], state.quaternion[:1])[0]
+                     result.power, extra=[('tau_lock', result.lock_torque)])
+    static = inverse_dynamics(model, PlatformState.at_rest(state.position[:1],
+                                                           state.quaternion[:1]))
     title = (f'scenario {args.scenario}, inertia.reference = '
              f'{model.parameters["inertia.reference"]}')
     if args.plot:
         report.plot(args.plot, t, result.force, result.power, title)
-    print(report.summary_text(t, result.force, result.power, static, title))
+    print(report.summary_text(t, result.force, result.power, static.force[0], title))
+    print(report.lock_text(t, result.lock_torque, float(static.lock_torque[0]),
+                           model.parameters['geometry.lower_first_axis']))
     print(f'min normalised singular value {np.min(result.min_singular_value):.4f}, '
           f'max condition {np.max(result.condition):.3f}')
     print(f'wrote {args.csv}' + (f' and {args.plot}' if args.plot else ''))
@@ -102,7 +105,7 @@ def run(argv: Sequence[str] | None, parser_factory: Callable[[], argparse.Argume
                            + ', '.join(sorted(parser._subparsers._group_actions[0].choices)))
         return args.func(args)
     except (CliError, HybridRobotError) as err:
-        print(f'error: {err}', file=sys.stderr)
+        print('error: ' + ' '.join(str(err).split()), file=sys.stderr)
     except OSError as err:
         print(f'error: {err.filename or ""}: {err.strerror}', file=sys.stderr)
     except KeyboardInterrupt:

@@ -31,7 +31,8 @@ class HybridRobotError(ValueError):
         if leg is not None:
             where.append(f'leg {leg}')
         loc = f' ({", ".join(where)})' if where else ''
-        super().__init__(f'{field}{loc}: {reason} (value: {_short(value)})')
+        shown = '' if value is None else f' (value: {_short(value)})'
+        super().__init__(f'{field}{loc}: {reason}{shown}')
 
 
 def _short(value) -> str:

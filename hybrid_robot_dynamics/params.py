@@ -277,7 +277,8 @@ def load_params_file(path: str, node_name: str = 'inverse_dynamics') -> dict[str
         raise ParameterError(str(path), None, f'cannot read params file: {err.strerror}') \
             from err
     except yaml.YAMLError as err:
-        raise ParameterError(str(path), None, f'not valid YAML: {err}') from err
+        raise ParameterError(str(path), None, f'not valid YAML: {_yaml_problem(err)}') \
+            from err
     flat = flatten_params_yaml(doc, str(path), node_name)
     model_over = {}
     for name, value in flat.items():
@@ -301,5 +302,14 @@ def parse_override(text: str) -> tuple[str, Any]:
     try:
         value = yaml.safe_load(raw) if raw.strip() else ''
     except yaml.YAMLError as err:
-        raise ParameterError(name, raw, f'cannot parse value: {err}') from err
+        raise ParameterError(name, raw, f'cannot parse value: {_yaml_problem(err)}') from err
     return name.strip(), value
+
+
+def _yaml_problem(err) -> str:
+    """A YAML error in one line: what is wrong and where."""
+    mark = getattr(err, 'problem_mark', None)
+    problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
+    if mark is not None:
+        return f'{problem} at line {mark.line + 1}, column {mark.column + 1}'
+    return problem

@@ -79,6 +79,20 @@ def summary_text(t, force, power, static_force: Sequence[float] | None = None,
     return '\n'.join(lines)
 
 
+def lock_text(t, lock_torque, static_lock_torque: float, lower_first_axis: str) -> str:
+    """One line on tau_lock: its peak |tau_lock| (and when) and its static value at the start
+    pose."""
+    t = np.asarray(t, dtype=float)
+    tau = np.asarray(lock_torque, dtype=float)
+    if lower_first_axis != 'vertical':
+        return (f'tau_lock = 0: the {lower_first_axis} lower U-joint axes hold the lower '
+                'platform\'s yaw')
+    i = int(np.argmax(np.abs(tau)))
+    return (f'lock moment tau_lock (about +z, on the lower platform): peak |tau_lock| = '
+            f'{abs(tau[i]):.6f} N m at t = {t[i]:.3f} s; static at the start pose '
+            f'{static_lock_torque:.6f} N m')
+
+
 def plot(path: str, t, force, power, title: str = '') -> None:
     """Forces and powers of the lower (A, B, C) and upper (D, E, F) module over time, as the
     paper's Figs. 4-11 show them, written to a PNG."""
