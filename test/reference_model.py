@@ -76,6 +76,9 @@ class RefRobot:
     mp_upper: float = 5.0
     Jp: tuple = (0.6, 0.6, 1.2)
     gravity: tuple = (0.0, 0.0, -9.81)
+    # first axis of the lower legs' base U joints: 'vertical' (z) or 'tangential'
+    # (-sin a, cos a, 0); the upper legs' first axis is always the lower platform's z
+    lower_first_axis: str = 'vertical'
 
     def with_(self, **kw) -> 'RefRobot':
         return replace(self, **kw)
@@ -91,7 +94,7 @@ PARAMETER_FIELDS = {
     'inertia.cylinder_diagonal': 'J2', 'inertia.piston_mass': 'm3',
     'inertia.piston_diagonal': 'J3', 'inertia.lower_platform_mass': 'mp_lower',
     'inertia.upper_platform_mass': 'mp_upper', 'inertia.upper_platform_diagonal': 'Jp',
-    'gravity': 'gravity',
+    'gravity': 'gravity', 'geometry.lower_first_axis': 'lower_first_axis',
 }
 
 
@@ -193,9 +196,20 @@ def d2(values, step):
 # ------------------------------------------------------------------------------------------
 # position-level geometry
 
-def joint_points(robot: RefRobot, x) -> tuple[np.ndarray, np.ndarray]:
-    """S1 and S4 (6, 3) of all legs at task coordinates x."""
+def first_axis(robot: RefRobot, k: int) -> np.ndarray:
+    """First (base-side) axis of leg k's U joint, base frame."""
+    if k < 3 and robot.lower_first_axis == 'tangential':
+        return np.array([-math.sin(AZ[k]), math.cos(AZ[k]), 0.0])
+    if robot.lower_first_axis not in ('vertical', 'tangential'):
+        raise ValueError(robot.lower_first_axis)
+    return EZ.copy()
+
+
+def joint_points(robot: RefRobot, x, psi: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """S1 and S4 (6, 3) of all legs at task coordinates x; psi is a yaw of the lower platform
+    about the vertical through G (zero for the real robot; used for the lock moment)."""
     G = np.array(x[:3], dtype=float)
+    Y = rot_z(psi)
     Q = orientation(x[3:])
     H = G + robot.h * EZ
     S1 = np.zeros((6, 3))
@@ -205,9 +219,9 @@ def joint_points(robot: RefRobot, x) -> tuple[np.ndarray, np.ndarray]:
         plat = robot.r * np.array([math.cos(a + robot.nu), math.sin(a + robot.nu), 0.0])
         if k < 3:
             S1[k] = base
-            S4[k] = G + plat
+            S4[k] = G + Y @ plat
         else:
-            S1[k] = G + base
+            S1[k] = G + Y @ base
             S4[k] = H + Q @ plat
     return S1, S4
 
@@ -218,13 +232,13 @@ def home_length(robot: RefRobot) -> float:
     return float(np.linalg.norm(S4[0] - S1[0]))
 
 
-def displacements(robot: RefRobot, x) -> np.ndarray:
-    S1, S4 = joint_points(robot, x)
+def displacements(robot: RefRobot, x, psi: float = 0.0) -> np.ndarray:
+    S1, S4 = joint_points(robot, x, psi)
     return np.linalg.norm(S4 - S1, axis=1) - home_length(robot)
 
 
-def leg_frame(u):
-    n = unit(np.cross(EZ, u))
+def leg_frame(u, k_axis=EZ):
+    n = unit(np.cross(k_axis, u))
     w = np.cross(u, n)
     return n, w
 
@@ -258,22 +272,24 @@ class Body:
     inertia: np.ndarray  # central tensor in the body frame
 
 
-def bodies(robot: RefRobot, x) -> list[Body]:
-    """Every body of the robot at task coordinates x (position level only)."""
+def bodies(robot: RefRobot, x, psi: float = 0.0) -> list[Body]:
+    """Every body of the robot at task coordinates x (position level only); psi as in
+    :func:`joint_points`."""
     G = np.array(x[:3], dtype=float)
     Q = orientation(x[3:])
     H = G + robot.h * EZ
     J1, J2, J3, Jp = body_tensors(robot)
-    S1, S4 = joint_points(robot, x)
-    out = [Body('lower_platform', robot.mp_lower, G, np.eye(3), np.zeros((3, 3))),
+    S1, S4 = joint_points(robot, x, psi)
+    out = [Body('lower_platform', robot.mp_lower, G, rot_z(psi), np.zeros((3, 3))),
            Body('upper_platform', robot.mp_upper, H, Q, Jp)]
     for k in range(6):
         u = unit(S4[k] - S1[k])
-        n, w = leg_frame(u)
-        eh = np.cross(n, EZ)
+        ka = first_axis(robot, k)
+        n, w = leg_frame(u, ka)
+        eh = np.cross(n, ka)
         leg = 'ABCDEF'[k]
         out.append(Body('cross_' + leg, robot.m1, S1[k].copy(),
-                        np.column_stack([eh, n, EZ]), J1))
+                        np.column_stack([eh, n, ka]), J1))
         out.append(Body('cylinder_' + leg, robot.m2, S1[k] + 0.5 * robot.l2 * u,
                         np.column_stack([u, n, w]), J2))
         out.append(Body('piston_' + leg, robot.m3, S4[k] - 0.5 * robot.l3 * u,
@@ -400,19 +416,43 @@ def generalized_force(robot: RefRobot, traj: Trajectory, t: float):
     return F, Jl
 
 
+def yaw_generalized_force(robot: RefRobot, traj: Trajectory, t: float, hx: float = HX):
+    """F_psi and d lambda / d psi for a yaw psi of the lower platform (at psi = 0)."""
+    g = np.array(robot.gravity, dtype=float)
+    motions = body_motions(robot, traj, t)
+    x = traj(t)
+    pts = [bodies(robot, x, o * hx) for o in OFFSETS]
+    dlam = d1([displacements(robot, x, o * hx) for o in OFFSETS], hx)
+    F = 0.0
+    for i, m in enumerate(motions):
+        b = m.body
+        Iw = b.rot @ b.inertia @ b.rot.T
+        lin = d1([p[i].centre for p in pts], hx)
+        ang = vee(d1([p[i].rot for p in pts], hx) @ b.rot.T)
+        F += b.mass * (m.a - g) @ lin + (Iw @ m.eps + np.cross(m.omega, Iw @ m.omega)) @ ang
+    return F, dlam
+
+
 @dataclass
 class RefResult:
     displacement: np.ndarray
     velocity: np.ndarray
     force: np.ndarray
+    lock_moment: float
 
 
 def inverse_dynamics(robot: RefRobot, traj: Trajectory, t: float) -> RefResult:
+    """lambda, v, f by virtual power; the lock moment from the balance in the yaw psi:
+    sum_k f_k d lambda_k / d psi + tau_lock = F_psi (zero when the legs hold the yaw)."""
     lam = displacements(robot, traj(t))
     v = d1([displacements(robot, traj(t + k * DT)) for k in OFFSETS], DT)
     F, Jl = generalized_force(robot, traj, t)
     f = np.linalg.solve(Jl.T, F)
-    return RefResult(lam, v, f)
+    tau = 0.0
+    if robot.lower_first_axis == 'vertical':
+        Fpsi, dlam = yaw_generalized_force(robot, traj, t)
+        tau = Fpsi - f @ dlam
+    return RefResult(lam, v, f, tau)
 
 
 # ------------------------------------------------------------------------------------------
@@ -434,16 +474,17 @@ def statics_newton_euler(robot: RefRobot, x) -> StaticsResult:
 
     Bodies: cylinder k (index 2k), piston k (2k + 1), lower platform (12), upper platform (13);
     the ground is not a body. Joints, reaction on the second body (the first gets the
-    opposite):
+    opposite); k_a is the first U axis (z, or tangential for the lower legs if so chosen):
       * U joint at S1 (ground or lower platform -> cylinder): force 3, moment about
-        e_h = n x z (perpendicular to both U axes z and n);
+        e_h = n x k_a (perpendicular to both U axes k_a and n);
       * cylinder -> piston: actuator force f along u, transverse force along n and w, moment 3
         (the two share their rotation);
-      * lower legs, U joint at S4 (piston -> lower platform), axes n (leg side) and z
-        (platform side): force 3, moment about e_h;
+      * lower legs, U joint at S4 (piston -> lower platform), axes n (leg side) and k_a
+        (platform side, parallel to the base-side first axis): force 3, moment about e_h;
       * upper legs, spherical joint at S4 (piston -> upper platform): force 3;
       * central spherical joint at H (lower -> upper platform): force 3;
-      * translation lock (ground -> lower platform): a moment about z.
+      * translation lock (ground -> lower platform): a moment about z (only with vertical
+        first axes; with tangential ones the legs hold the yaw and there is no lock).
     The cross (point mass at S1) rides on the body carrying the U joint's first axis, so its
     weight is applied at S1 to the lower platform for legs D, E, F (to the ground for A, B, C).
     Moments are taken about the base origin. The system is solved by least squares; the
@@ -485,8 +526,9 @@ def statics_newton_euler(robot: RefRobot, x) -> StaticsResult:
     for k in range(6):
         cyl, pis = 2 * k, 2 * k + 1
         u = unit(S4[k] - S1[k])
-        n, w = leg_frame(u)
-        eh = np.cross(n, EZ)
+        ka = first_axis(robot, k)
+        n, w = leg_frame(u, ka)
+        eh = np.cross(n, ka)
         S3 = S4[k] - robot.l3 * u
         first = None if k < 3 else LP
         for d in np.eye(3):
@@ -509,7 +551,8 @@ def statics_newton_euler(robot: RefRobot, x) -> StaticsResult:
         load(pis, S4[k] - 0.5 * robot.l3 * u, robot.m3 * g)
     for d in np.eye(3):
         react_force(LP, UP, H, d)
-    lock_col = react_moment(None, LP, EZ)
+    if robot.lower_first_axis == 'vertical':
+        lock_col = react_moment(None, LP, EZ)
     load(LP, G, robot.mp_lower * g)
     load(UP, H, robot.mp_upper * g)
 
@@ -528,7 +571,8 @@ def statics_newton_euler(robot: RefRobot, x) -> StaticsResult:
     rank = int((s > tol).sum())
     null = Vt[rank:]
     act_null = float(np.abs(null[:, act_cols]).max()) if null.size else 0.0
-    return StaticsResult(y[act_cols], float(y[lock_col]), residual, act_null, rank, len(cols))
+    tau = float(y[lock_col]) if lock_col is not None else 0.0
+    return StaticsResult(y[act_cols], tau, residual, act_null, rank, len(cols))
 
 
 # ------------------------------------------------------------------------------------------
@@ -597,4 +641,7 @@ CASES = {
                  'geometry.cylinder_length': 1.1, 'geometry.piston_length': 0.55,
                  'gravity': [0.8, -0.4, -9.7], 'inertia.lower_platform_mass': 3.0,
                  'inertia.upper_platform_mass': 4.0},
+    # Tsai-style lower module: tangential first axes hold the yaw (no lock moment)
+    'tangential': {'geometry.lower_first_axis': 'tangential', 'inertia.cross_mass': 0.4,
+                   'inertia.cross_diagonal': [0.02, 0.03, 0.04]},
 }

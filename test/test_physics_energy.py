@@ -4,6 +4,8 @@ Two checks that do not reuse the library's formulas:
 
 * virtual power with finite-difference partial velocities (test/reference_model.py) gives the
   actuator forces the library must reproduce;
+* the same balance in one more coordinate, a yaw psi of the lower platform, gives the
+  moment tau_lock of the translation lock;
 * the actuators' total power equals the rate of change of the robot's mechanical energy
   (kinetic + potential of every body; the translation lock does no work because the lower
   platform never turns), with the energy built from positions and rotation matrices only and
@@ -54,6 +56,10 @@ def test_forces_match_the_reference_model(case, scenario):
     assert_close(lib.force, f, atol=FORCE_RTOL_OF_PEAK * peak,
                  what=f'f ({case}, {scenario}), peak |f| = {peak:.4g} N')
     assert_close(lib.power, lib.force * lib.velocity, rtol=1e-15, what='P = f v')
+    # the translation lock's moment about +z on the lower platform (yaw balance)
+    tau = np.array([r.lock_moment for r in ref])
+    assert_close(lib.lock_torque, tau, atol=FORCE_RTOL_OF_PEAK * peak,
+                 what=f'tau_lock ({case}, {scenario})')
 
 
 @pytest.mark.parametrize('scenario', SCENARIOS)
