@@ -1,0 +1,36 @@
+"""The library layer is plain Python + numpy: importing it never pulls in ROS."""
+
+import pathlib
+import re
+import subprocess
+import sys
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+PKG = REPO / 'hybrid_robot_dynamics'
+LIBRARY_MODULES = ('params', 'model', 'errors', 'kinematics', 'dynamics', 'trajectories')
+ROS_IMPORT = re.compile(r'^\s*(import\s+rclpy\b|from\s+rclpy\b)', re.MULTILINE)
+
+
+def test_importing_the_library_does_not_import_rclpy():
+    imports = '; '.join(['import hybrid_robot_dynamics']
+                        + [f'import hybrid_robot_dynamics.{m}' for m in LIBRARY_MODULES])
+    code = (f'{imports}; import sys; '
+            'bad = sorted(m for m in sys.modules if m == "rclpy" or m.startswith("rclpy.")); '
+            'print(repr(bad)); '
+            'print(sys.modules["hybrid_robot_dynamics"].__file__)')
+    out = subprocess.run([sys.executable, '-c', code], cwd=str(REPO), capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert lines[0] == '[]', f'library import pulled in ROS modules: {lines[0]}'
+    # the import exercised this repository's package, not some other installed copy
+    assert pathlib.Path(lines[1]).resolve().parent == PKG.resolve(), lines[1]
+
+
+@pytest.mark.parametrize('module', ('__init__',) + LIBRARY_MODULES)
+def test_library_sources_do_not_import_rclpy(module):
+    text = (PKG / f'{module}.py').read_text(encoding='utf-8')
+    assert not ROS_IMPORT.search(text), f'{module}.py imports rclpy'
+    assert 'importlib' not in text or 'rclpy' not in text, f'{module}.py may load rclpy'
