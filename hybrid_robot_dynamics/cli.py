@@ -91,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--csv', required=True, metavar='OUT.csv')
     sim.add_argument('--plot', metavar='OUT.png')
     sim.set_defaults(func=_simulate)
+    from .bag.cli import add_parsers as add_bag_parsers  # record, play, process, info
+    add_bag_parsers(sub)
     return parser
 
 

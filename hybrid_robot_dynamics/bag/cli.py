@@ -1,0 +1,174 @@
+"""Command-line verbs of the bag subsystem: ``record``, ``play``, ``process``, ``info``.
+
+:func:`add_parsers` registers them on ``python -m hybrid_robot_dynamics``; the ``bag_*``
+console scripts call the same verbs. Argument parsing only: the work is in the modules named
+after the verbs. Errors become one line on stderr and exit status 2 (through
+:func:`hybrid_robot_dynamics.cli.run`).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Sequence
+
+from .errors import BagError
+
+
+def _cli_error(err: Exception):
+    from ..cli import CliError
+    return CliError(str(err))
+
+
+def _record(args) -> int:
+    from . import record
+    try:
+        return record.run_record(args.output, args.topics, duration_s=args.duration,
+                                 max_messages=args.max_messages,
+                                 flush_interval_s=args.flush_interval,
+                                 compression=args.compression, stderr=sys.stderr)
+    except BagError as err:
+        raise _cli_error(err) from err
+
+
+def _play(args) -> int:
+    from . import play
+    try:
+        remaps = dict(play.parse_remap(r) for r in args.remap)
+        return play.run_play(args.bag, rate=args.rate, loop=args.loop, topics=args.topics,
+                             remaps=remaps, wait_for_subscribers_s=args.wait_for_subscribers,
+                             stderr=sys.stderr)
+    except BagError as err:
+        raise _cli_error(err) from err
+
+
+def _process(args) -> int:
+    from ..cli import load_model
+    from . import process
+    model = load_model(args.params, args.overrides)
+    try:
+        rep = process.process_bag(args.bag, args.output, model,
+                                  setpoint_topic=args.setpoint_topic, csv=args.csv,
+                                  base_frame=args.base_frame, stderr=sys.stderr)
+    except BagError as err:
+        raise _cli_error(err) from err
+    print(rep.summary().splitlines()[0])
+    if rep.rejected:
+        print('warning: ' + rep.summary().splitlines()[1], file=sys.stderr)
+    return 0
+
+
+def _info(args) -> int:
+    from . import info
+    try:
+        print(info.info_text(args.bag))
+    except BagError as err:
+        raise _cli_error(err) from err
+    return 0
+
+
+def _positive(text: str) -> float:
+    import argparse
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not v > 0 or v != v or v == float('inf'):
+        raise argparse.ArgumentTypeError(f'must be a positive number, got {text!r}')
+    return v
+
+
+def _non_negative(text: str) -> float:
+    import argparse
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not v >= 0 or v == float('inf'):
+        raise argparse.ArgumentTypeError(f'must be a number >= 0, got {text!r}')
+    return v
+
+
+def add_parsers(sub) -> None:
+    """Register ``record``, ``play``, ``process`` and ``info`` on an argparse subparsers."""
+    from ..cli import _model_args
+
+    rec = sub.add_parser('record', help='record topics into a rosbag2 MCAP bag',
+                         description='Subscribe to TOPICs (types discovered from the graph) '
+                                     'and write a rosbag2 bag (metadata.yaml + BAG_0.mcap) as '
+                                     '`ros2 bag record -s mcap -o BAG` does. Stop with SIGINT '
+                                     '(or SIGTERM); chunks are written at least every '
+                                     '--flush-interval seconds.')
+    rec.add_argument('-o', '--output', required=True, metavar='BAG')
+    rec.add_argument('topics', nargs='+', metavar='TOPIC')
+    rec.add_argument('--duration', type=_positive, metavar='S',
+                     help='stop after S seconds of recording')
+    rec.add_argument('--max-messages', type=int, metavar='N',
+                     help='stop after N messages in all')
+    rec.add_argument('--flush-interval', type=_positive, default=0.5, metavar='S',
+                     help='close the pending chunk at least every S seconds (0.5)')
+    rec.add_argument('--compression', choices=('zstd', 'none'), default='zstd',
+                     help='chunk compression (zstd, as rosbag2\'s MCAP default)')
+    rec.set_defaults(func=_record)
+
+    pl = sub.add_parser('play', help='publish a bag\'s messages with their recorded timing',
+                        description='Publish the messages of BAG with their recorded timing, '
+                                    'like `ros2 bag play`. First waits until every played '
+                                    'topic has a matched subscriber.')
+    pl.add_argument('bag', metavar='BAG')
+    pl.add_argument('--rate', type=_positive, default=1.0, metavar='R',
+                    help='playback rate factor (1.0)')
+    pl.add_argument('--loop', action='store_true', help='play again and again until SIGINT')
+    pl.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
+    pl.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                    help='publish topic FROM on TO (repeatable)')
+    pl.add_argument('--wait-for-subscribers', type=_non_negative, default=5.0, metavar='S',
+                    help='wait up to S seconds for a matched subscriber on every played '
+                         'topic before starting (5.0; 0: do not wait)')
+    pl.set_defaults(func=_play)
+
+    pr = sub.add_parser('process', help='a bag\'s setpoints through the inverse dynamics, '
+                                        'offline',
+                        description='Read the setpoints of BAG without DDS, compute the '
+                                    'node\'s outputs in batches and write them to the bag '
+                                    'OUT_BAG (actuator_forces, actuator_powers, '
+                                    'actuator_states); optionally the MODEL.md CSV.')
+    pr.add_argument('bag', metavar='BAG')
+    pr.add_argument('-o', '--output', required=True, metavar='OUT_BAG')
+    pr.add_argument('--csv', metavar='OUT.csv', help='also write the MODEL.md CSV '
+                                                     '(t = header.stamp in seconds)')
+    _model_args(pr)
+    pr.add_argument('--setpoint-topic', default='/setpoint', metavar='TOPIC',
+                    help='the setpoint topic (/setpoint)')
+    pr.add_argument('--base-frame', default='base_link', metavar='FRAME',
+                    help='the frame id setpoints must carry (base_link)')
+    pr.set_defaults(func=_process)
+
+    inf = sub.add_parser('info', help='topics, types, counts and duration of a bag',
+                         description='Print what `ros2 bag info` prints for BAG.')
+    inf.add_argument('bag', metavar='BAG')
+    inf.set_defaults(func=_info)
+
+
+def _main(verb: str, argv: Sequence[str] | None) -> int:
+    from ..cli import run
+    return run([verb] + list(sys.argv[1:] if argv is None else argv))
+
+
+def record_main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``bag_record``."""
+    return _main('record', argv)
+
+
+def play_main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``bag_play``."""
+    return _main('play', argv)
+
+
+def process_main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``bag_process``."""
+    return _main('process', argv)
+
+
+def info_main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``bag_info``."""
+    return _main('info', argv)

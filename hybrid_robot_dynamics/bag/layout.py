@@ -1,0 +1,241 @@
+"""The rosbag2 bag directory: ``metadata.yaml`` (version 9) and the names of its files.
+
+A bag ``BAG`` is a directory holding ``metadata.yaml`` and ``BAG_0.mcap`` (named after the
+directory, as ``ros2 bag record -s mcap -o BAG`` names it). QoS profiles are dictionaries in
+the version-9 form (``history: keep_last``, ``reliability: reliable``, ... and durations as
+``{sec, nsec}``); ``metadata.yaml`` holds them as YAML lists, the MCAP channel metadata
+``offered_qos_profiles`` as the same list dumped to a YAML string.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import BagFormatError, BagNotFoundError
+
+VERSION = 9
+STORAGE_ID = 'mcap'
+ROS_DISTRO = 'jazzy'
+METADATA_NAME = 'metadata.yaml'
+
+INFINITE_DURATION = {'sec': 9223372036, 'nsec': 854775807}
+"""``RMW_DURATION_INFINITE`` as rosbag2 writes it."""
+
+DEFAULT_QOS: dict[str, Any] = {
+    'history': 'keep_last', 'depth': 10, 'reliability': 'reliable', 'durability': 'volatile',
+    'deadline': dict(INFINITE_DURATION), 'lifespan': dict(INFINITE_DURATION),
+    'liveliness': 'automatic', 'liveliness_lease_duration': dict(INFINITE_DURATION),
+    'avoid_ros_namespace_conventions': False,
+}
+"""Reliable, volatile, depth 10: what the node's outputs offer."""
+
+
+def mcap_file_name(bag_dir: str | os.PathLike, index: int = 0) -> str:
+    """``BAG_0.mcap`` for the bag directory ``.../BAG``."""
+    return f'{Path(bag_dir).name}_{index}.mcap'
+
+
+@dataclass
+class TopicMetadata:
+    """One topic of a bag: name, type (``pkg/msg/Type``), count, QoS profiles, hash."""
+
+    name: str
+    type: str
+    message_count: int = 0
+    serialization_format: str = 'cdr'
+    offered_qos_profiles: list[dict] = field(default_factory=list)
+    type_description_hash: str = ''
+
+
+@dataclass
+class FileInfo:
+    path: str
+    starting_time_ns: int
+    duration_ns: int
+    message_count: int
+
+
+@dataclass
+class BagMetadata:
+    """The content of ``metadata.yaml`` (``rosbag2_bagfile_information``)."""
+
+    topics: list[TopicMetadata]
+    files: list[FileInfo]
+    starting_time_ns: int = 0
+    duration_ns: int = 0
+    message_count: int = 0
+    version: int = VERSION
+    storage_identifier: str = STORAGE_ID
+    compression_format: str = ''
+    compression_mode: str = ''
+    ros_distro: str = ROS_DISTRO
+    custom_data: dict | None = None
+
+    @property
+    def relative_file_paths(self) -> list[str]:
+        return [f.path for f in self.files]
+
+    def to_dict(self) -> dict:
+        return {'rosbag2_bagfile_information': {
+            'version': self.version,
+            'storage_identifier': self.storage_identifier,
+            'duration': {'nanoseconds': int(self.duration_ns)},
+            'starting_time': {'nanoseconds_since_epoch': int(self.starting_time_ns)},
+            'message_count': int(self.message_count),
+            'topics_with_message_count': [
+                {'topic_metadata': {
+                    'name': t.name,
+                    'type': t.type,
+                    'serialization_format': t.serialization_format,
+                    'offered_qos_profiles': list(t.offered_qos_profiles),
+                    'type_description_hash': t.type_description_hash,
+                }, 'message_count': int(t.message_count)} for t in self.topics],
+            'compression_format': self.compression_format,
+            'compression_mode': self.compression_mode,
+            'relative_file_paths': self.relative_file_paths,
+            'files': [{'path': f.path,
+                       'starting_time': {'nanoseconds_since_epoch': int(f.starting_time_ns)},
+                       'duration': {'nanoseconds': int(f.duration_ns)},
+                       'message_count': int(f.message_count)} for f in self.files],
+            'custom_data': self.custom_data,
+            'ros_distro': self.ros_distro,
+        }}
+
+
+class _Dumper(yaml.SafeDumper):
+    """Block style with indented lists, as yaml-cpp (rosbag2) writes them."""
+
+    def increase_indent(self, flow=False, indentless=False):
+        return super().increase_indent(flow, False)
+
+
+def dump_yaml(doc: Any) -> str:
+    return yaml.dump(doc, Dumper=_Dumper, default_flow_style=False, sort_keys=False,
+                     allow_unicode=True, width=100000)
+
+
+def qos_yaml_string(profiles: list[dict]) -> str:
+    """The MCAP channel metadata ``offered_qos_profiles``: the list dumped to YAML."""
+    return dump_yaml(list(profiles)).strip() if profiles else ''
+
+
+def write_metadata(bag_dir: str | os.PathLike, meta: BagMetadata) -> None:
+    """Write ``metadata.yaml`` atomically (temporary name, then rename)."""
+    path = Path(bag_dir) / METADATA_NAME
+    tmp = path.with_name(METADATA_NAME + '.tmp')
+    tmp.write_text(dump_yaml(meta.to_dict()), encoding='utf-8')
+    os.replace(tmp, path)
+
+
+def _ns(node: Any, key: str, where: str) -> int:
+    try:
+        return int(node[key])
+    except (KeyError, TypeError, ValueError) as err:
+        raise BagFormatError(f'{where}: missing or bad {key!r}') from err
+
+
+def parse_qos(value: Any, where: str) -> list[dict]:
+    """QoS profiles from ``metadata.yaml`` (version 9 lists, or version <= 8 YAML strings)."""
+    if value in (None, ''):
+        return []
+    if isinstance(value, str):
+        try:
+            value = yaml.safe_load(value)
+        except yaml.YAMLError as err:
+            raise BagFormatError(f'{where}: offered_qos_profiles is not YAML: {err}') from err
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise BagFormatError(f'{where}: offered_qos_profiles is not a list of profiles')
+    names = {'history': {1: 'keep_last', 2: 'keep_all', 0: 'system_default'},
+             'reliability': {1: 'reliable', 2: 'best_effort', 0: 'system_default'},
+             'durability': {1: 'transient_local', 2: 'volatile', 0: 'system_default'},
+             'liveliness': {1: 'automatic', 3: 'manual_by_topic', 0: 'system_default'}}
+    out = []
+    for prof in value:
+        prof = dict(prof)
+        for key, table in names.items():
+            if isinstance(prof.get(key), int):
+                prof[key] = table.get(prof[key], 'unknown')
+        out.append(prof)
+    return out
+
+
+def read_metadata(bag_dir: str | os.PathLike) -> BagMetadata:
+    """Parse ``BAG/metadata.yaml``. Raises :class:`BagNotFoundError` if it is missing and
+    :class:`BagFormatError` if it is not a rosbag2 metadata file."""
+    path = Path(bag_dir) / METADATA_NAME
+    try:
+        text = path.read_text(encoding='utf-8')
+    except FileNotFoundError as err:
+        raise BagNotFoundError(f'{path}: no such file') from err
+    except OSError as err:
+        raise BagNotFoundError(f'{path}: {err.strerror}') from err
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise BagFormatError(f'{path}: not YAML: {str(err).splitlines()[0]}') from err
+    info = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        raise BagFormatError(f'{path}: no rosbag2_bagfile_information')
+    where = str(path)
+    topics = []
+    for item in info.get('topics_with_message_count') or []:
+        try:
+            tm = item['topic_metadata']
+            topics.append(TopicMetadata(
+                name=str(tm['name']), type=str(tm['type']),
+                message_count=int(item.get('message_count', 0)),
+                serialization_format=str(tm.get('serialization_format', 'cdr')),
+                offered_qos_profiles=parse_qos(tm.get('offered_qos_profiles'), where),
+                type_description_hash=str(tm.get('type_description_hash', '') or '')))
+        except (KeyError, TypeError, ValueError) as err:
+            raise BagFormatError(f'{path}: bad topic entry {item!r}') from err
+    files = []
+    for item in info.get('files') or []:
+        try:
+            files.append(FileInfo(
+                str(item['path']), _ns(item['starting_time'], 'nanoseconds_since_epoch', where),
+                _ns(item['duration'], 'nanoseconds', where), int(item.get('message_count', 0))))
+        except (KeyError, TypeError) as err:
+            raise BagFormatError(f'{path}: bad files entry {item!r}') from err
+    if not files:
+        files = [FileInfo(str(p), 0, 0, 0) for p in info.get('relative_file_paths') or []]
+    if not files:
+        raise BagFormatError(f'{path}: lists no files')
+    return BagMetadata(
+        topics=topics, files=files,
+        starting_time_ns=_ns(info.get('starting_time') or {}, 'nanoseconds_since_epoch', where),
+        duration_ns=_ns(info.get('duration') or {}, 'nanoseconds', where),
+        message_count=int(info.get('message_count', 0)),
+        version=int(info.get('version', 0)),
+        storage_identifier=str(info.get('storage_identifier', '')),
+        compression_format=str(info.get('compression_format', '') or ''),
+        compression_mode=str(info.get('compression_mode', '') or ''),
+        ros_distro=str(info.get('ros_distro', '') or ''),
+        custom_data=info.get('custom_data'))
+
+
+def qos_from_endpoint(qos) -> dict:
+    """A version-9 QoS dictionary from an ``rclpy.qos.QoSProfile`` (as the graph reports
+    publishers' offered QoS)."""
+    def dur(d) -> dict:
+        ns = int(d.nanoseconds)
+        if ns >= 2147483647 * 10 ** 9 or ns < 0:
+            return dict(INFINITE_DURATION)
+        return {'sec': ns // 10 ** 9, 'nsec': ns % 10 ** 9}
+
+    def name(enum_value) -> str:
+        return getattr(enum_value, 'name', str(enum_value)).lower()
+
+    return {
+        'history': name(qos.history), 'depth': int(qos.depth),
+        'reliability': name(qos.reliability), 'durability': name(qos.durability),
+        'deadline': dur(qos.deadline), 'lifespan': dur(qos.lifespan),
+        'liveliness': name(qos.liveliness),
+        'liveliness_lease_duration': dur(qos.liveliness_lease_duration),
+        'avoid_ros_namespace_conventions': bool(qos.avoid_ros_namespace_conventions),
+    }

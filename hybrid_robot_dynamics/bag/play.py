@@ -1,0 +1,131 @@
+"""``play``: publish a bag's messages with their recorded timing, like ``ros2 bag play``.
+
+Messages go out in log-time order (per chunk, chunks in time order) at the recorded spacing
+divided by ``rate``, as serialized bytes (no deserialization), with the recorded QoS of each
+topic (its first offered profile; reliable, volatile, depth 10 when none is recorded). Before
+the first message the player waits, up to ``wait_for_subscribers_s``, until every topic it
+plays has a matched subscriber, so that a replay loses nothing at the start; after the last one
+it waits for reliable subscribers to acknowledge everything.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from typing import Sequence, TextIO
+
+from . import msgdefs
+from .errors import BagError, TopicError
+from .reader import BagReader
+
+ACK_TIMEOUT_S = 5.0
+SETTLE_S = 0.2
+"""Pause after the subscribers matched, so that their side of discovery completes too."""
+
+
+def parse_remap(text: str) -> tuple[str, str]:
+    """``FROM:=TO`` -> ``('/FROM', '/TO')``."""
+    src, sep, dst = text.partition(':=')
+    if not sep or not src or not dst:
+        raise BagError(f'--remap {text!r}: expected FROM:=TO')
+    return (src if src.startswith('/') else '/' + src, dst if dst.startswith('/') else '/' + dst)
+
+
+def _qos(profiles: list):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    p = profiles[0] if profiles else {}
+    rel = (ReliabilityPolicy.BEST_EFFORT if p.get('reliability') == 'best_effort'
+           else ReliabilityPolicy.RELIABLE)
+    dur = (DurabilityPolicy.TRANSIENT_LOCAL if p.get('durability') == 'transient_local'
+           else DurabilityPolicy.VOLATILE)
+    depth = int(p.get('depth') or 10)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(depth, 10), reliability=rel,
+                      durability=dur)
+
+
+def run_play(bag: str, *, rate: float = 1.0, loop: bool = False,
+             topics: Sequence[str] | None = None, remaps: dict | None = None,
+             wait_for_subscribers_s: float = 5.0, stderr: TextIO = sys.stderr,
+             node_name: str = 'hybrid_robot_dynamics_player') -> int:
+    """Play ``bag`` (see the module docstring); returns 0 (also when stopped by SIGINT)."""
+    remaps = remaps or {}
+    reader = BagReader(bag)
+    try:
+        names = list(reader.topics)
+        if topics:
+            names = [reader.topic(t).name for t in topics]
+        for src in remaps:
+            if src not in reader.topics:
+                raise TopicError(f'{bag}: --remap {src}: no such topic in the bag')
+        return _play(reader, names, rate, loop, remaps, wait_for_subscribers_s, stderr,
+                     node_name)
+    finally:
+        reader.close()
+
+
+def _play(reader, names, rate, loop, remaps, wait_s, stderr, node_name) -> int:
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = {'flag': False}
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        stop['flag'] = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    sent = 0
+    try:
+        node = rclpy.create_node(node_name, start_parameter_services=False)
+        pubs = {}
+        for name in names:
+            info = reader.topics[name]
+            cls = msgdefs.message_class(info.type)
+            pubs[name] = node.create_publisher(cls, remaps.get(name, name),
+                                               _qos(info.offered_qos_profiles))
+        deadline = time.monotonic() + wait_s
+        waiting = [n for n, p in pubs.items() if p.get_subscription_count() == 0]
+        while waiting and time.monotonic() < deadline and not stop['flag']:
+            time.sleep(0.01)
+            waiting = [n for n, p in pubs.items() if p.get_subscription_count() == 0]
+        if waiting and wait_s > 0:
+            print(f'play: warning: no subscriber after {wait_s:g} s on '
+                  + ', '.join(remaps.get(n, n) for n in waiting) + '; playing anyway',
+                  file=stderr, flush=True)
+        elif wait_s > 0:
+            time.sleep(SETTLE_S)
+        print(f'play: playing {reader.path} ({", ".join(remaps.get(n, n) for n in names)})',
+              file=stderr, flush=True)
+        passes = 0
+        while not stop['flag'] and (passes == 0 or loop):
+            passes += 1
+            t0 = None
+            wall0 = time.monotonic()
+            for topic, log_time, _, data in reader.iter_messages(names):
+                if stop['flag']:
+                    break
+                if t0 is None:
+                    t0 = log_time
+                delay = wall0 + (log_time - t0) / 1e9 / rate - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                pubs[topic].publish(data)
+                sent += 1
+            if t0 is None:
+                break
+        for p in pubs.values():
+            p.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+    print(f'play: published {sent} messages', file=stderr, flush=True)
+    return 0

@@ -1,0 +1,298 @@
+"""``process``: a bag's setpoints through the inverse dynamics, offline, in batches.
+
+Reads the setpoint topic without DDS (numpy CDR decoding, rclpy only for messages whose layout
+differs), validates each setpoint as the node does, computes all outputs with the batch
+library, and writes a bag of the node's output topics (``/actuator_forces``,
+``/actuator_powers``, ``/actuator_states``), each message at its setpoint's log time and the
+JointState stamped with the setpoint's ``header.stamp``. The output is written under a
+temporary name beside the target and renamed at the end, so a failed run leaves nothing at the
+output path. Rejected setpoints are counted and reported; the rest are processed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, TextIO
+
+import numpy as np
+
+from ..dynamics import DynamicsResult, inverse_dynamics
+from ..errors import HybridRobotError
+from ..model import LEG_NAMES, RobotModel
+from . import cdr, setpoint
+from .errors import BagExistsError
+from .reader import BagReader
+from .writer import BagWriter, message_block_dtype
+
+FORCES_TOPIC = '/actuator_forces'
+POWERS_TOPIC = '/actuator_powers'
+STATES_TOPIC = '/actuator_states'
+FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+JOINT_NAMES = tuple(f'actuator_{leg}' for leg in LEG_NAMES)
+BATCH = 32768
+"""Setpoints computed per library call (several chunks are gathered to this size)."""
+MAX_REPORTED = 10
+"""How many rejected setpoints are listed by index and reason."""
+
+
+@dataclass
+class ProcessReport:
+    """What a run did: counts, the first rejections, the output paths, time taken."""
+
+    bag: str
+    topic: str
+    output: str
+    total: int = 0
+    processed: int = 0
+    rejected: int = 0
+    first_rejections: list = field(default_factory=list)
+    seconds: float = 0.0
+    csv: str | None = None
+
+    def summary(self) -> str:
+        rate = self.total / self.seconds if self.seconds > 0 else float('inf')
+        lines = [f'processed {self.processed} of {self.total} setpoints on {self.topic} of '
+                 f'{self.bag} in {self.seconds:.3f} s ({rate:,.0f} setpoints/s); wrote '
+                 f'{self.output}' + (f' and {self.csv}' if self.csv else '')]
+        if self.rejected:
+            lines.append(f'rejected {self.rejected} setpoint(s); first: ' + '; '.join(
+                f'#{i}: {r}' for i, r in self.first_rejections))
+        return '\n'.join(lines)
+
+
+def compute(model: RobotModel, state) -> tuple[np.ndarray, DynamicsResult, list]:
+    """Inverse dynamics of a batch, skipping samples the library rejects: returns the mask
+    of computed samples, the results of those, and ``[(position, reason)]`` of the others."""
+    n = len(state)
+    names = [f.name for f in dataclasses.fields(DynamicsResult)]
+    out: list = [None] * len(names)
+    ok = np.zeros(n, dtype=bool)
+    rejected = []
+    todo = [(0, n)]
+    while todo:
+        a, b = todo.pop()
+        if a >= b:
+            continue
+        try:
+            r = inverse_dynamics(model, state.slice(slice(a, b)))
+        except HybridRobotError as err:
+            s = err.sample
+            if s is None or not 0 <= s < b - a:
+                rejected.extend((i, _reason(err)) for i in range(a, b))
+                continue
+            rejected.append((a + s, _reason(err)))
+            todo.append((a + s + 1, b))
+            todo.append((a, a + s))
+            continue
+        for k, name in enumerate(names):
+            src = np.asarray(getattr(r, name))
+            if out[k] is None:
+                out[k] = np.zeros((n,) + src.shape[1:], dtype=src.dtype)
+            out[k][a:b] = src
+        ok[a:b] = True
+    res = DynamicsResult(*(o[ok] if o is not None else np.zeros((0, 6) if i < 4 else 0)
+                           for i, o in enumerate(out)))
+    return ok, res, sorted(rejected)
+
+
+def _reason(err: HybridRobotError) -> str:
+    leg = f' (leg {err.leg})' if err.leg else ''
+    return f'{err.field}{leg}: {err.reason}'
+
+
+class OutputEncoder:
+    """The three output messages of N setpoints as one block of MCAP Message records
+    (forces, powers, states interleaved per setpoint, as the node publishes them)."""
+
+    def __init__(self, writer: BagWriter):
+        self.w = writer
+        self.t_f = writer.add_topic(FORCES_TOPIC, FLOAT64_MULTI_ARRAY)
+        self.t_p = writer.add_topic(POWERS_TOPIC, FLOAT64_MULTI_ARRAY)
+        self.t_s = writer.add_topic(STATES_TOPIC, JOINT_STATE)
+        self.enc_a, self.paths_a = cdr.float64_multi_array_encoder(6)
+        self.enc_s, self.paths_s = cdr.joint_state_encoder(JOINT_NAMES)
+        self.rec_a = message_block_dtype(self.enc_a.size)
+        self.rec_s = message_block_dtype(self.enc_s.size)
+        self.dtype = np.dtype([('f', self.rec_a), ('p', self.rec_a), ('s', self.rec_s)])
+        step = self.dtype.itemsize
+        self.offsets = np.array([0, self.rec_a.itemsize, 2 * self.rec_a.itemsize],
+                                dtype=np.uint64)
+        self.per_chunk = max(1, writer.mcap.chunk_size // step)
+        self.channels = np.array([self.t_f.channel_id, self.t_p.channel_id,
+                                  self.t_s.channel_id], dtype=np.uint16)
+
+    def write(self, log_time, publish_time, stamp_ns, res: DynamicsResult) -> None:
+        n = len(log_time)
+        for a in range(0, n, self.per_chunk):
+            b = min(n, a + self.per_chunk)
+            self._write(log_time[a:b], publish_time[a:b], stamp_ns[a:b],
+                        res.displacement[a:b], res.velocity[a:b], res.force[a:b],
+                        res.power[a:b])
+
+    def _write(self, log, pub, stamp, lam, vel, force, power) -> None:
+        n = len(log)
+        mc = self.w.mcap
+        blk = np.empty(n, dtype=self.dtype)
+        for key, topic, rec, data in (
+                ('f', self.t_f, self.rec_a, self.enc_a.encode({self.paths_a: (force, '<f8')}, n)),
+                ('p', self.t_p, self.rec_a, self.enc_a.encode({self.paths_a: (power, '<f8')}, n)),
+                ('s', self.t_s, self.rec_s, self.enc_s.encode({
+                    self.paths_s['sec']: ((stamp // 1_000_000_000).reshape(-1, 1), '<i4'),
+                    self.paths_s['nanosec']: ((stamp % 1_000_000_000).reshape(-1, 1), '<u4'),
+                    self.paths_s['position']: (lam, '<f8'),
+                    self.paths_s['velocity']: (vel, '<f8'),
+                    self.paths_s['effort']: (force, '<f8')}, n))):
+            sub = blk[key]
+            sub['op'] = 5
+            sub['len'] = rec['data'].shape[0] + 22
+            sub['channel'] = topic.channel_id
+            sub['seq'] = mc.next_sequences(topic.channel_id, n)
+            sub['log'] = log
+            sub['pub'] = pub
+            sub['data'] = data
+        step = np.uint64(self.dtype.itemsize)
+        offs = (np.arange(n, dtype=np.uint64)[:, None] * step + self.offsets).ravel()
+        mc.add_block(blk, np.tile(self.channels, n), np.repeat(log.astype(np.uint64), 3), offs)
+
+
+class Progress:
+    """A one-line progress bar on a terminal (nothing otherwise)."""
+
+    def __init__(self, total: int, stream: TextIO, enabled: bool | None = None):
+        self.total = max(total, 1)
+        self.stream = stream
+        self.enabled = stream.isatty() if enabled is None else enabled
+        self.last = 0.0
+        self.start = time.monotonic()
+
+    def update(self, done: int, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self.last < 0.2:
+            return
+        self.last = now
+        frac = min(1.0, done / self.total)
+        bar = '#' * int(30 * frac)
+        rate = done / max(now - self.start, 1e-9)
+        self.stream.write(f'\r[{bar:<30}] {100 * frac:5.1f}% {done}/{self.total} setpoints '
+                          f'{rate:,.0f}/s')
+        self.stream.flush()
+
+    def done(self) -> None:
+        if self.enabled:
+            self.update(self.total, force=True)
+            self.stream.write('\n')
+            self.stream.flush()
+
+
+def temporary_path(target: Path) -> Path:
+    return target.with_name(f'.{target.name}.partial-{os.getpid()}')
+
+
+def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotModel, *,
+                setpoint_topic: str = '/setpoint', csv: str | None = None,
+                base_frame: str = setpoint.DEFAULT_BASE_FRAME, stderr: TextIO = sys.stderr,
+                progress: bool | None = None, compression: str = 'zstd',
+                csv_writer: Callable | None = None) -> ProcessReport:
+    """Process ``bag`` into the bag ``output`` (see the module docstring). Raises
+    :class:`~.errors.BagError` (or :class:`~..errors.HybridRobotError`) on failure, leaving
+    nothing at ``output``."""
+    t0 = time.perf_counter()
+    target = Path(output)
+    if target.exists():
+        raise BagExistsError(f'{target}: exists already, not overwriting')
+    if csv is not None and Path(csv).exists() and Path(csv).is_dir():
+        raise BagExistsError(f'{csv}: is a directory')
+    with BagReader(bag) as reader:
+        topic = reader.topic(setpoint_topic, setpoint.SETPOINT_TYPE)
+        report = ProcessReport(str(bag), topic.name, str(target), csv=csv)
+        tmp = temporary_path(target)
+        writer = BagWriter(tmp, name=target.name, compression=compression)
+        try:
+            enc = OutputEncoder(writer)
+            bar = Progress(topic.message_count, stderr, progress)
+            table = [] if csv else None
+            pending: list = []
+            pending_n = 0
+            index = 0
+
+            def flush_pending() -> None:
+                nonlocal pending, pending_n
+                if not pending:
+                    return
+                sp = pending[0] if len(pending) == 1 else _concat(pending)
+                pending, pending_n = [], 0
+                ok, res, rej = compute(model, sp.state)
+                for pos, reason in rej:
+                    _reject(report, int(sp.index[pos]), reason)
+                good = sp.take(ok)
+                report.processed += len(good)
+                enc.write(good.log_time, good.publish_time, good.stamp_ns, res)
+                if table is not None:
+                    table.append((good.stamp_ns, res))
+
+            for _, arrays in reader.iter_chunks([topic.name]):
+                if not len(arrays):
+                    continue
+                sp, rej = setpoint.decode(arrays, index, model.h, base_frame)
+                index += len(arrays)
+                report.total += len(arrays)
+                for i, reason in rej:
+                    _reject(report, i, reason)
+                if len(sp):
+                    pending.append(sp)
+                    pending_n += len(sp)
+                if pending_n >= BATCH:
+                    flush_pending()
+                bar.update(index)
+            flush_pending()
+            bar.done()
+            report.first_rejections.sort()
+            report.first_rejections = report.first_rejections[:MAX_REPORTED]
+            if table is not None:
+                _write_csv(csv, table, csv_writer)
+            writer.close(rename_to=target)
+        except BaseException:
+            writer.abort()
+            raise
+    report.seconds = time.perf_counter() - t0
+    return report
+
+
+def _reject(report: ProcessReport, index: int, reason: str) -> None:
+    report.rejected += 1
+    if len(report.first_rejections) < 4 * MAX_REPORTED:
+        report.first_rejections.append((index, reason))
+    else:
+        report.first_rejections.sort()
+        del report.first_rejections[MAX_REPORTED:]
+        report.first_rejections.append((index, reason))
+
+
+def _concat(parts: list) -> setpoint.Setpoints:
+    from ..dynamics import PlatformState
+    return setpoint.Setpoints(
+        *(np.concatenate([getattr(p, f) for p in parts])
+          for f in ('index', 'log_time', 'publish_time', 'stamp_ns')),
+        PlatformState(*(np.concatenate([getattr(p.state, f) for p in parts])
+                        for f in PlatformState.FIELDS)))
+
+
+def _write_csv(path: str, table: list, csv_writer: Callable | None) -> None:
+    from .. import report as report_mod
+    if table:
+        stamp = np.concatenate([s for s, _ in table])
+        res = [np.concatenate([getattr(r, f) for _, r in table])
+               for f in ('displacement', 'velocity', 'force', 'power')]
+    else:
+        stamp = np.empty(0, dtype=np.int64)
+        res = [np.empty((0, 6)) for _ in range(4)]
+    t = (stamp // 1_000_000_000).astype(float) + (stamp % 1_000_000_000) * 1e-9
+    (csv_writer or report_mod.write_csv)(str(path), t, *res)

@@ -1,0 +1,120 @@
+"""``record``: subscribe to topics and write a rosbag2 MCAP bag, like
+``ros2 bag record -s mcap -o BAG TOPIC...``.
+
+Types are discovered from the graph (a topic is subscribed once it has a publisher); the
+subscription takes serialized messages (no deserialization), with the publishers' reliability
+and durability like rosbag2's QoS adaptation, and records their offered QoS. Log time is the
+receive time (system clock), publish time the publisher's source timestamp. A timer closes the
+pending chunk every ``flush_interval_s`` (default 0.5 s) and rewrites ``metadata.yaml``, so a
+SIGKILL loses at most that much and leaves a readable bag; SIGINT or SIGTERM stops cleanly with
+the file finalised.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from typing import Sequence, TextIO
+
+from . import layout, msgdefs
+from .writer import BagWriter
+
+SUBSCRIPTION_DEPTH = 1000
+"""Queue depth of the recorder's subscriptions (room for scheduling hiccups at kHz rates)."""
+DISCOVERY_PERIOD_S = 0.1
+
+
+def _absolute(topic: str) -> str:
+    return topic if topic.startswith('/') else '/' + topic
+
+
+def run_record(output: str, topics: Sequence[str], *, duration_s: float | None = None,
+               max_messages: int | None = None, flush_interval_s: float = 0.5,
+               compression: str = 'zstd', stderr: TextIO = sys.stderr,
+               node_name: str = 'hybrid_robot_dynamics_recorder') -> int:
+    """Record until SIGINT/SIGTERM, ``duration_s`` or ``max_messages``; returns 0."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+    from rclpy.signals import SignalHandlerOptions
+
+    wanted = [_absolute(t) for t in topics]
+    writer = BagWriter(output, compression='' if compression == 'none' else compression)
+    stop = {'flag': False}
+
+    def on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
+        stop['flag'] = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    executor = None
+    count = {'n': 0}
+    try:
+        node = rclpy.create_node(node_name, start_parameter_services=False)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        subs: dict = {}
+
+        def subscribe(name: str, type_name: str) -> None:
+            infos = node.get_publishers_info_by_topic(name)
+            if not infos:
+                return
+            cls = msgdefs.message_class(type_name)
+            profiles = [layout.qos_from_endpoint(i.qos_profile) for i in infos]
+            reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                           for i in infos)
+            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for i in infos)
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SUBSCRIPTION_DEPTH,
+                             reliability=(ReliabilityPolicy.RELIABLE if reliable
+                                          else ReliabilityPolicy.BEST_EFFORT),
+                             durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                         else DurabilityPolicy.VOLATILE))
+            handle = writer.add_topic(name, type_name, profiles)
+            now = time.time_ns
+
+            def callback(data, info, handle=handle):
+                if stop['flag']:
+                    return
+                writer.write(handle, now(), data, int(info.get('source_timestamp', 0)) or None)
+                count['n'] += 1
+                if max_messages is not None and count['n'] >= max_messages:
+                    stop['flag'] = True
+
+            subs[name] = node.create_subscription(cls, name, callback, qos, raw=True)
+            print(f'record: subscribed to {name} [{type_name}]', file=stderr, flush=True)
+
+        def discover() -> None:
+            for name, types in node.get_topic_names_and_types():
+                if name in wanted and name not in subs and types:
+                    subscribe(name, msgdefs.normalize_type(types[0]))
+
+        discover()
+        node.create_timer(DISCOVERY_PERIOD_S, discover)
+        node.create_timer(flush_interval_s, writer.flush)
+        start = time.monotonic()
+        print(f'record: writing {output} (waiting for {", ".join(wanted)})', file=stderr,
+              flush=True)
+        while not stop['flag']:
+            executor.spin_once(timeout_sec=0.05)
+            if duration_s is not None and time.monotonic() - start >= duration_s:
+                stop['flag'] = True
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        try:
+            if executor is not None and node is not None:
+                executor.remove_node(node)
+            if node is not None:
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+            for s, h in old.items():
+                signal.signal(s, h)
+            path = writer.close()
+    meta = layout.read_metadata(path)
+    print(f'record: wrote {meta.message_count} messages on '
+          f'{len(meta.topics)} topic(s) to {path}', file=stderr, flush=True)
+    return 0

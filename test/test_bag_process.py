@@ -1,0 +1,273 @@
+"""``process``: offline results equal the node's path; rejections; bad input."""
+
+import os
+import shutil
+import struct
+
+import numpy as np
+import pytest
+from bag_helpers import (assert_one_line_error, general_setpoints, reference_outputs,
+                         run_cli, write_setpoint_bag)
+from helpers import assert_close
+
+from hybrid_robot_dynamics.bag import cdr, process, setpoint
+from hybrid_robot_dynamics.bag.errors import (BagExistsError, BagFormatError,
+                                              BagNotFoundError, TopicError)
+from hybrid_robot_dynamics.bag.reader import BagReader
+from hybrid_robot_dynamics.bag.writer import BagWriter
+from hybrid_robot_dynamics.model import default_model
+from hybrid_robot_dynamics.report import read_csv
+
+
+def _outputs(bag):
+    with BagReader(bag) as r:
+        forces, powers, states = [], [], None
+        for _, a in r.iter_chunks(['/actuator_forces']):
+            forces += cdr.decode_float64_arrays(a)
+        for _, a in r.iter_chunks(['/actuator_powers']):
+            powers += cdr.decode_float64_arrays(a)
+        parts = [cdr.decode_joint_states(a) for _, a in r.iter_chunks(['/actuator_states'])]
+    states = {k: (np.concatenate([p[k] for p in parts]) if k != 'name'
+                  else sum((p[k] for p in parts), [])) for k in parts[0]}
+    return np.array(forces), np.array(powers), states
+
+
+@pytest.fixture(scope='module')
+def general_bag(tmp_path_factory):
+    d = tmp_path_factory.mktemp('general')
+    stamps, state = general_setpoints(301)
+    # small chunks: several chunks and batches
+    return write_setpoint_bag(d / 'in', stamps, state, chunk_size=20000), stamps, state
+
+
+def test_process_equals_node_path(general_bag, tmp_path):
+    bag, stamps, state = general_bag
+    rep = process.process_bag(bag, tmp_path / 'out', default_model(), csv=tmp_path / 'o.csv')
+    assert (rep.total, rep.processed, rep.rejected) == (301, 301, 0)
+    ref = reference_outputs(state)
+    forces, powers, states = _outputs(tmp_path / 'out')
+    assert_close(forces, ref['force'], atol=1e-12, what='actuator_forces')
+    assert_close(powers, ref['power'], atol=1e-12, what='actuator_powers')
+    assert_close(states['position'], ref['displacement'], atol=1e-12, what='position')
+    assert_close(states['velocity'], ref['velocity'], atol=1e-12, what='velocity')
+    assert_close(states['effort'], ref['force'], atol=1e-12, what='effort')
+    assert states['stamp_ns'].tolist() == stamps.tolist()
+    assert set(states['name']) == {tuple(f'actuator_{c}' for c in 'ABCDEF')}
+    with BagReader(tmp_path / 'out') as r:
+        assert {t: i.message_count for t, i in r.topics.items()} == {
+            '/actuator_forces': 301, '/actuator_powers': 301, '/actuator_states': 301}
+        # each output at its setpoint's log time
+        logs = [lt for _, lt, _, _ in r.iter_messages(['/actuator_states'])]
+        assert logs == (stamps + 1_000_000).tolist()
+    header, table = read_csv(str(tmp_path / 'o.csv'))
+    assert header[0] == 't' and header[13] == 'f_A' and len(header) == 25
+    assert_close(table[:, 0], stamps / 1e9, atol=1e-6, what='t')
+    assert_close(table[:, 13:19], ref['force'], atol=1e-12, what='csv forces')
+    line = open(tmp_path / 'o.csv').read().splitlines()[5].split(',')
+    assert line[0] == '%.17g' % (1_700_000_000 + 0.04)
+
+
+def _bad(msg_bytes_for, n=40):
+    stamps, state = general_setpoints(n)
+    rows = setpoint.encode_setpoints(stamps, state, 0.8)
+    return stamps, state, rows, {i: f(rows[i]) for i, f in msg_bytes_for.items()}
+
+
+def _with_frame(frame, stamps, state, i):
+    return setpoint.encode_setpoints(stamps[i:i + 1], state.slice(slice(i, i + 1)), 0.8,
+                                     frame_id=frame)[0].tobytes()
+
+
+def test_rejected_setpoints_are_counted_and_the_rest_processed(tmp_path):
+    stamps, state = general_setpoints(60)
+    rows = setpoint.encode_setpoints(stamps, state, 0.8)
+    pos = state.position.copy()
+    quat = state.quaternion.copy()
+    bad_state = type(state)(pos, state.velocity, state.acceleration, quat,
+                            state.angular_velocity, state.angular_acceleration)
+    pos[20] = [0.0, 0.0, 5.0]          # out of the workspace (library)
+    quat[30] = [0.0, 0.0, 0.0, 2.0]    # not a unit quaternion
+    pos[40] = [np.nan, 0.0, 0.8]       # not finite
+    rows = setpoint.encode_setpoints(stamps, bad_state, 0.8)
+    extra = {10: _with_frame('map', stamps, state, 10),
+             50: setpoint.encode_setpoints(stamps[50:51], state.slice(slice(50, 51)), 0.8,
+                                           joint_names=('lower_platform', 'x'))[0].tobytes()}
+    bag = write_setpoint_bag(tmp_path / 'in', stamps, bad_state, rows=rows, extra=extra)
+    proc = run_cli('process', bag, '-o', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stderr
+    assert 'processed 55 of 60' in proc.stdout
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('warning: rejected 5 setpoint(s)'), err
+    for needle in ('#10: header.frame_id', '#20: ', 'stroke', '#30: ', 'unit quaternion',
+                   '#40: ', 'not finite', '#50: joint_names', "'x'"):
+        assert needle in err[0], (needle, err[0])
+    assert '\r' not in proc.stderr  # no progress bar when stderr is not a terminal
+    good = np.setdiff1d(np.arange(60), [10, 20, 30, 40, 50])
+    ref = reference_outputs(state.slice(good))
+    forces, _, states = _outputs(tmp_path / 'out')
+    assert_close(forces, ref['force'], atol=1e-12, what='forces of the valid setpoints')
+    assert states['stamp_ns'].tolist() == stamps[good].tolist()
+
+
+def test_validation_rules(tmp_path):
+    """Each rule of the node: frame, joints, empty arrays (zero motion), consistency."""
+    stamps, state = general_setpoints(3)
+    h = 0.8
+    enc, paths = setpoint.setpoint_encoder(with_motion=False)
+    r = enc.encode({paths[('transforms', 'lower_platform')]: (
+        np.hstack([state.position[:1], [[0, 0, 0, 1]]]), '<f8'),
+        paths[('transforms', 'upper_platform')]: (
+        np.hstack([state.position[:1] + [0, 0, h], state.quaternion[:1]]), '<f8')}, 1)
+    from test_bag_cdr import _arrays
+    sp, rej = setpoint.decode(_arrays([r[0].tobytes()]), 0, h)
+    assert rej == [] and len(sp) == 1
+    assert not sp.state.velocity.any() and not sp.state.angular_acceleration.any()
+    # upper platform not above G, lower platform rotated, lower angular velocity
+    bad = []
+    for tweak in ('upper_z', 'lower_rot', 'lower_w', 'upper_v'):
+        enc2, p2 = setpoint.setpoint_encoder()
+        lt = np.hstack([state.position[:1], [[0, 0, 0, 1.0]]])
+        ut = np.hstack([state.position[:1] + [0, 0, h], state.quaternion[:1]])
+        lv = np.zeros((1, 6))
+        uv = np.zeros((1, 6))
+        if tweak == 'upper_z':
+            ut[0, 2] += 1e-3
+        elif tweak == 'lower_rot':
+            lt[0, 3:] = [0.0, 0.0, np.sin(0.01), np.cos(0.01)]
+        elif tweak == 'lower_w':
+            lv[0, 5] = 0.1
+        else:
+            uv[0, 0] = 0.1
+        bad.append(enc2.encode({p2[('transforms', 'lower_platform')]: (lt, '<f8'),
+                                p2[('transforms', 'upper_platform')]: (ut, '<f8'),
+                                p2[('velocities', 'lower_platform')]: (lv, '<f8'),
+                                p2[('velocities', 'upper_platform')]: (uv, '<f8')},
+                               1)[0].tobytes())
+    sp, rej = setpoint.decode(_arrays(bad), 0, h)
+    assert len(sp) == 0
+    reasons = dict(rej)
+    assert 'not at G + (0, 0, h)' in reasons[0]
+    assert 'does not rotate' in reasons[1] and 'transforms[0].rotation' in reasons[1]
+    assert 'velocities[0].angular' in reasons[2]
+    assert 'differs from the lower' in reasons[3]
+
+
+def test_rosbags_written_bag_is_processed(tmp_path):
+    """A bag written by rosbags (rosbag2 version 9, MCAP storage) reads and processes."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    stamps, state = general_setpoints(120)
+    rows = setpoint.encode_setpoints(stamps, state, 0.8)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(tmp_path / 'rb', version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/setpoint', setpoint.SETPOINT_TYPE, typestore=ts)
+        other = w.add_connection('/chatter', 'std_msgs/msg/String', typestore=ts)
+        for i, s in enumerate(stamps):
+            w.write(conn, int(s), rows[i].tobytes())
+            if i % 10 == 0:
+                w.write(other, int(s), ts.serialize_cdr(
+                    ts.types['std_msgs/msg/String'](data=f'hi {i}'), 'std_msgs/msg/String'))
+    rep = process.process_bag(tmp_path / 'rb', tmp_path / 'out', default_model())
+    assert (rep.total, rep.processed) == (120, 120)
+    ref = reference_outputs(state)
+    forces, _, _ = _outputs(tmp_path / 'out')
+    assert_close(forces, ref['force'], atol=1e-12, what='forces from a rosbags bag')
+
+
+def _topics_bag(tmp_path):
+    w = BagWriter(tmp_path / 'other')
+    t = w.add_topic('/setpoint', 'std_msgs/msg/Float64MultiArray')
+    c = w.add_topic('/chatter', 'std_msgs/msg/String')
+    w.write(t, 1, cdr.serialize(cdr.FLOAT64_MULTI_ARRAY, {'layout': {'dim': [],
+                                                                       'data_offset': 0},
+                                                            'data': [1.0]}))
+    w.write(c, 2, b'\x00\x01\x00\x00\x03\x00\x00\x00hi\x00')
+    return w.close()
+
+
+def test_bad_input_one_line_errors(general_bag, tmp_path):
+    bag, _, _ = general_bag
+    p = run_cli('process', tmp_path / 'missing', '-o', tmp_path / 'o1')
+    assert_one_line_error(p, 'missing', 'no such bag')
+    other = _topics_bag(tmp_path)
+    p = run_cli('process', other, '-o', tmp_path / 'o2', '--setpoint-topic', '/sp')
+    assert_one_line_error(p, 'no topic /sp', '/setpoint (std_msgs/msg/Float64MultiArray, 1)',
+                          '/chatter (std_msgs/msg/String, 1)')
+    p = run_cli('process', other, '-o', tmp_path / 'o3')
+    assert_one_line_error(p, 'topic /setpoint has type std_msgs/msg/Float64MultiArray',
+                          'expected trajectory_msgs/msg/MultiDOFJointTrajectory')
+    p = run_cli('process', bag, '-o', bag)
+    assert_one_line_error(p, 'exists already')
+    p = run_cli('process', bag, '-o', tmp_path / 'o4', '-p', 'geometry.h:=-1.0')
+    assert p.returncode == 2 and 'geometry.h' in p.stderr
+    p = run_cli('info', tmp_path)
+    assert_one_line_error(p, 'not a bag')
+    for name in ('o1', 'o2', 'o3', 'o4'):
+        assert not (tmp_path / name).exists()
+    assert not [x for x in os.listdir(tmp_path) if 'partial' in x]
+
+
+def _copy_bag(src, dst):
+    shutil.copytree(src, dst)
+    os.rename(dst / f'{src.name}_0.mcap', dst / f'{dst.name}_0.mcap')
+    meta = (dst / 'metadata.yaml').read_text().replace(f'{src.name}_0.mcap',
+                                                        f'{dst.name}_0.mcap')
+    (dst / 'metadata.yaml').write_text(meta)
+    return dst, dst / f'{dst.name}_0.mcap'
+
+
+@pytest.mark.parametrize('damage', ['truncate', 'chunk_bytes', 'magic', 'metadata'])
+def test_corrupt_mcap_fails_cleanly(general_bag, tmp_path, damage):
+    bag, _, _ = general_bag
+    d, f = _copy_bag(bag, tmp_path / 'bad')
+    data = bytearray(f.read_bytes())
+    if damage == 'truncate':
+        f.write_bytes(data[:len(data) // 2])
+        needles = ('truncated MCAP',)
+    elif damage == 'chunk_bytes':
+        # the first chunk's compressed payload starts after its 9 + 37 + 4 + 4 + 8 byte header
+        first_chunk = 8 + 9 + struct.unpack_from('<Q', data, 9)[0]
+        pos = first_chunk + 9 + 8 * 3 + 4 + 4 + 4 + 8 + 40
+        data[pos:pos + 16] = b'\xff' * 16
+        f.write_bytes(data)
+        needles = ('corrupt MCAP', 'chunk at byte')
+    elif damage == 'magic':
+        data[:4] = b'GARB'
+        f.write_bytes(data)
+        needles = ('not an MCAP file',)
+    else:
+        (d / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed')
+        needles = ('metadata.yaml', 'not YAML')
+    p = run_cli('process', d, '-o', tmp_path / 'out')
+    assert_one_line_error(p, str(d), *needles)
+    assert not (tmp_path / 'out').exists()
+    assert not [x for x in os.listdir(tmp_path) if 'partial' in x]
+
+
+def test_reader_errors_are_typed(general_bag, tmp_path):
+    bag, _, _ = general_bag
+    with pytest.raises(BagNotFoundError):
+        BagReader(tmp_path / 'nope')
+    with BagReader(bag) as r, pytest.raises(TopicError, match='/x'):
+        r.topic('/x')
+    with pytest.raises(BagExistsError):
+        BagWriter(bag)
+    with pytest.raises(BagFormatError):
+        d, f = _copy_bag(bag, tmp_path / 'cut')
+        f.write_bytes(f.read_bytes()[:100])
+        BagReader(d)
+
+
+def test_progress_bar_only_on_a_terminal(general_bag, tmp_path):
+    import io
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+    bag, _, _ = general_bag
+    tty = Tty()
+    process.process_bag(bag, tmp_path / 'a', default_model(), stderr=tty)
+    assert '\r[' in tty.getvalue() and '301/301 setpoints' in tty.getvalue()
+    plain = io.StringIO()
+    process.process_bag(bag, tmp_path / 'b', default_model(), stderr=plain)
+    assert plain.getvalue() == ''
