@@ -146,10 +146,10 @@ def test_validation_rules(tmp_path):
     sp, rej = setpoint.decode(_arrays(bad), 0, h)
     assert len(sp) == 0
     reasons = dict(rej)
-    assert 'not at G + (0, 0, h)' in reasons[0]
-    assert 'does not rotate' in reasons[1] and 'transforms[0].rotation' in reasons[1]
+    assert 'transforms[1].translation' in reasons[0] and '(0, 0, h)' in reasons[0]
+    assert 'only translates' in reasons[1] and 'transforms[0].rotation' in reasons[1]
     assert 'velocities[0].angular' in reasons[2]
-    assert 'differs from the lower' in reasons[3]
+    assert 'velocities[1].linear' in reasons[3] and 'must equal' in reasons[3]
 
 
 def test_rosbags_written_bag_is_processed(tmp_path):

@@ -90,12 +90,16 @@ def compute(model: RobotModel, state) -> tuple[np.ndarray, DynamicsResult, list]
             todo.append((a + s + 1, b))
             todo.append((a, a + s))
             continue
+        bad = ~np.all([np.isfinite(getattr(r, f)).all(axis=1) for f in
+                       ('displacement', 'velocity', 'force', 'power')], axis=0)
+        for i in np.flatnonzero(bad):
+            rejected.append((a + int(i), 'outputs: not six finite values (nothing published)'))
         for k, name in enumerate(names):
             src = np.asarray(getattr(r, name))
             if out[k] is None:
                 out[k] = np.zeros((n,) + src.shape[1:], dtype=src.dtype)
             out[k][a:b] = src
-        ok[a:b] = True
+        ok[a:b] = ~bad
     res = DynamicsResult(*(o[ok] if o is not None else np.zeros((0, 6) if i < 4 else 0)
                            for i, o in enumerate(out)))
     return ok, res, sorted(rejected)
@@ -110,13 +114,13 @@ class OutputEncoder:
     """The three output messages of N setpoints as one block of MCAP Message records
     (forces, powers, states interleaved per setpoint, as the node publishes them)."""
 
-    def __init__(self, writer: BagWriter):
+    def __init__(self, writer: BagWriter, frame_id: str = 'base_link'):
         self.w = writer
         self.t_f = writer.add_topic(FORCES_TOPIC, FLOAT64_MULTI_ARRAY)
         self.t_p = writer.add_topic(POWERS_TOPIC, FLOAT64_MULTI_ARRAY)
         self.t_s = writer.add_topic(STATES_TOPIC, JOINT_STATE)
         self.enc_a, self.paths_a = cdr.float64_multi_array_encoder(6)
-        self.enc_s, self.paths_s = cdr.joint_state_encoder(JOINT_NAMES)
+        self.enc_s, self.paths_s = cdr.joint_state_encoder(JOINT_NAMES, frame_id)
         self.rec_a = message_block_dtype(self.enc_a.size)
         self.rec_s = message_block_dtype(self.enc_s.size)
         self.dtype = np.dtype([('f', self.rec_a), ('p', self.rec_a), ('s', self.rec_s)])
@@ -216,7 +220,7 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
         tmp = temporary_path(target)
         writer = BagWriter(tmp, name=target.name, compression=compression)
         try:
-            enc = OutputEncoder(writer)
+            enc = OutputEncoder(writer, base_frame)
             bar = Progress(topic.message_count, stderr, progress)
             table = [] if csv else None
             pending: list = []

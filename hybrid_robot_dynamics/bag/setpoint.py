@@ -11,8 +11,11 @@ G + (0, 0, h), an upper linear velocity or acceleration that differs from the lo
 lower angular velocity or acceleration that is not zero; the library then rejects poses out
 of the workspace or near a singularity.
 
-This is the bag processor's own copy of the rules: ``hybrid_robot_dynamics/ros/conversions.py``
-(the node's) did not exist when it was written; the two are meant to be merged.
+The rules and tolerances are the node's (:mod:`hybrid_robot_dynamics.ros.conversions`):
+messages decoded in batch are checked by a vectorized copy of ``point_sample`` (a test
+compares the two on random and malformed setpoints); messages that go through rclpy (another
+layout, or several points, all of which the node validates) are checked by the node's own
+functions.
 """
 
 from __future__ import annotations
@@ -22,6 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dynamics import QUATERNION_NORM_TOL, PlatformState
+from ..errors import HybridRobotError, StateError
+from ..ros import conversions
+from ..ros.conversions import MATCH_TOL, ROTATION_TOL, TRANSLATION_TOL_M
 from . import cdr
 
 SETPOINT_TYPE = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
@@ -29,13 +35,6 @@ LOWER = 'lower_platform'
 UPPER = 'upper_platform'
 JOINTS = (LOWER, UPPER)
 DEFAULT_BASE_FRAME = 'base_link'
-
-POSITION_TOL_M = 1e-6
-"""The upper platform must be at G + (0, 0, h) within this (m, per component)."""
-MOTION_TOL = 1e-6
-"""Upper linear velocity/acceleration must equal the lower one, the lower angular ones must
-be zero, and the lower quaternion must be (0, 0, 0, +-1), within this (SI units)."""
-
 
 @dataclass
 class Setpoints:
@@ -123,48 +122,42 @@ def _group_from_message(msg, position: int) -> _Group:
 
 
 def _group_error(g: _Group, base_frame: str) -> str | None:
-    if g.frame_id != base_frame:
-        return f'header.frame_id: {g.frame_id!r} is not the base frame {base_frame!r}'
-    names = g.joint_names
-    for n in names:
-        if n not in JOINTS:
-            return f'joint_names: unknown joint {n!r} (expected {LOWER!r} and {UPPER!r})'
-    for j in JOINTS:
-        if names.count(j) != 1:
-            return (f'joint_names: {j!r} ' + ('missing' if j not in names else 'repeated')
-                    + f' (value: {list(names)!r})')
-    if g.n_points == 0:
-        return 'points: empty (value: [])'
-    nt, nv, na = g.counts
-    if nt != len(names):
-        return f'points[0].transforms: {nt} entries for {len(names)} joint names'
-    if nv not in (0, len(names)):
-        return f'points[0].velocities: {nv} entries for {len(names)} joint names (or 0)'
-    if na not in (0, len(names)):
-        return f'points[0].accelerations: {na} entries for {len(names)} joint names (or 0)'
+    """The node's header-level checks (``check_header`` and the array counts of
+    ``point_sample``) on a whole layout group."""
+    try:
+        if g.frame_id != base_frame:
+            raise StateError('header.frame_id', g.frame_id,
+                             f'expected {base_frame!r} (the node\'s base_frame parameter)')
+        conversions.joint_indices(g.joint_names)
+        if g.n_points == 0:
+            raise StateError('points', [], 'no trajectory points')
+        nt, nv, na = g.counts
+        if nt != 2:
+            raise StateError('points[0].transforms', nt,
+                             'expected 2 transforms, one per joint_names entry', sample=0)
+        if nv not in (0, 2):
+            raise StateError('points[0].velocities', nv,
+                             'expected 2 twists (one per joint_names entry) or none', sample=0)
+        if na not in (0, 2):
+            raise StateError('points[0].accelerations', na,
+                             'expected 2 accelerations (one per joint_names entry) or none',
+                             sample=0)
+    except HybridRobotError as err:
+        return _err_text(err)
     return None
 
 
-def _first_bad(mask: np.ndarray) -> np.ndarray:
-    return np.flatnonzero(mask)
-
-
 def _row_checks(g: _Group, h: float):
-    """Platform arrays of a well-formed group and a reason (or None) per row."""
+    """Platform arrays of a well-formed group and a reason (or None) per row: the checks of
+    :func:`~hybrid_robot_dynamics.ros.conversions.point_sample`, in its order, vectorized."""
     li = g.joint_names.index(LOWER)
     ui = g.joint_names.index(UPPER)
     n = len(g.rows)
     tf = g.transforms
-    vel = g.velocities if g.velocities.shape[1] else np.zeros((n, 2, 6))
-    acc = g.accelerations if g.accelerations.shape[1] else np.zeros((n, 2, 6))
-    if not g.velocities.shape[1]:
-        li_v, ui_v = 0, 1
-    else:
-        li_v, ui_v = li, ui
-    if not g.accelerations.shape[1]:
-        li_a, ui_a = 0, 1
-    else:
-        li_a, ui_a = li, ui
+    nv = g.velocities.shape[1]
+    na = g.accelerations.shape[1]
+    vel = g.velocities if nv else np.zeros((n, 2, 6))
+    acc = g.accelerations if na else np.zeros((n, 2, 6))
     reasons: list = [None] * n
 
     def flag(mask: np.ndarray, text) -> None:
@@ -172,92 +165,133 @@ def _row_checks(g: _Group, h: float):
             if reasons[i] is None:
                 reasons[i] = text(i)
 
-    names = g.joint_names
-    for arr, label in ((tf, 'transforms'), (g.velocities, 'velocities'),
-                       (g.accelerations, 'accelerations')):
-        if arr.shape[1]:
-            bad = ~np.isfinite(arr).all(axis=2)
-            for j in range(arr.shape[1]):
-                flag(bad[:, j], lambda i, j=j, arr=arr, label=label:
-                     f'points[0].{label}[{j}] ({names[j]}): not finite '
-                     f'(value: {arr[i, j].tolist()})')
+    def vals(a) -> str:
+        return repr(a.tolist())
+
+    groups = ((tf, li, 0, 'transforms', 'translation'), (tf, li, 3, 'transforms', 'rotation'),
+              (tf, ui, 0, 'transforms', 'translation'), (tf, ui, 3, 'transforms', 'rotation'),
+              (vel, li, 0, 'velocities', 'linear'), (vel, li, 3, 'velocities', 'angular'),
+              (vel, ui, 0, 'velocities', 'linear'), (vel, ui, 3, 'velocities', 'angular'),
+              (acc, li, 0, 'accelerations', 'linear'), (acc, li, 3, 'accelerations', 'angular'),
+              (acc, ui, 0, 'accelerations', 'linear'), (acc, ui, 3, 'accelerations', 'angular'))
+    for arr, j, c0, name, part in groups:
+        width = 4 if part == 'rotation' else 3
+        block = arr[:, j, c0:c0 + width]
+        flag(~np.isfinite(block).all(axis=1), lambda i, block=block, j=j, name=name, part=part:
+             f'points[0].{name}[{j}].{part}: not finite (value: {vals(block[i])})')
     G = tf[:, li, 0:3]
     q_low = tf[:, li, 3:7]
     H = tf[:, ui, 0:3]
     Q = tf[:, ui, 3:7]
     with np.errstate(invalid='ignore', over='ignore'):
+        qln = np.sqrt(np.einsum('ni,ni->n', q_low, q_low))
+        flag(np.abs(qln - 1.0) > QUATERNION_NORM_TOL, lambda i:
+             f'points[0].transforms[{li}].rotation: not a unit quaternion (norm {qln[i]:.9g}, '
+             f'tolerance {QUATERNION_NORM_TOL:g}) (value: {vals(q_low[i])})')
+        flag(np.abs(q_low[:, 0:3]).max(axis=1) > ROTATION_TOL, lambda i:
+             f'points[0].transforms[{li}].rotation: the lower platform only translates: its '
+             f'rotation must be the identity (0, 0, 0, 1) (value: {vals(q_low[i])})')
         qn = np.sqrt(np.einsum('ni,ni->n', Q, Q))
         flag(np.abs(qn - 1.0) > QUATERNION_NORM_TOL, lambda i:
-             f'points[0].transforms[{ui}].rotation ({UPPER}): not a unit quaternion '
-             f'(norm {qn[i]:.9g}) (value: {Q[i].tolist()})')
-        ident = np.array([0.0, 0.0, 0.0, 1.0])
-        dq = np.minimum(np.abs(q_low - ident).max(axis=1), np.abs(q_low + ident).max(axis=1))
-        flag(dq > MOTION_TOL, lambda i:
-             f'points[0].transforms[{li}].rotation ({LOWER}): the lower platform does not '
-             f'rotate, expected (0, 0, 0, 1) (value: {q_low[i].tolist()})')
-        dH = np.abs(H - G - np.array([0.0, 0.0, h])).max(axis=1)
-        flag(dH > POSITION_TOL_M, lambda i:
-             f'points[0].transforms[{ui}].translation ({UPPER}): not at G + (0, 0, h) = '
-             f'{(G[i] + [0.0, 0.0, h]).tolist()} (value: {H[i].tolist()})')
-        for arr, lo, up, label in ((vel, li_v, ui_v, 'velocities'),
-                                   (acc, li_a, ui_a, 'accelerations')):
-            d = np.abs(arr[:, up, 0:3] - arr[:, lo, 0:3]).max(axis=1)
-            flag(d > MOTION_TOL, lambda i, arr=arr, lo=lo, up=up, label=label:
-                 f'points[0].{label}[{up}].linear ({UPPER}): differs from the lower '
-                 f'platform\'s {arr[i, lo, 0:3].tolist()} (value: {arr[i, up, 0:3].tolist()})')
-            w = np.abs(arr[:, lo, 3:6]).max(axis=1)
-            flag(w > MOTION_TOL, lambda i, arr=arr, lo=lo, label=label:
-                 f'points[0].{label}[{lo}].angular ({LOWER}): the lower platform does not '
-                 f'rotate, expected 0 (value: {arr[i, lo, 3:6].tolist()})')
-    state = PlatformState(position=G, velocity=vel[:, li_v, 0:3], acceleration=acc[:, li_a, 0:3],
-                          quaternion=Q, angular_velocity=vel[:, ui_v, 3:6],
-                          angular_acceleration=acc[:, ui_a, 3:6])
+             f'points[0].transforms[{ui}].rotation: not a unit quaternion (norm {qn[i]:.9g}, '
+             f'tolerance {QUATERNION_NORM_TOL:g}) (value: {vals(Q[i])})')
+        d = H - G - np.array([0.0, 0.0, h])
+        flag(np.sqrt(np.einsum('ni,ni->n', d, d)) > TRANSLATION_TOL_M, lambda i:
+             f'points[0].transforms[{ui}].translation: the upper platform must be at the lower '
+             f'platform\'s translation + (0, 0, h) = {vals(G[i] + [0.0, 0.0, h])} within '
+             f'{TRANSLATION_TOL_M:g} m (value: {vals(H[i])})')
+        for arr, k, name, what in ((vel, nv, 'velocities', 'velocity'),
+                                   (acc, na, 'accelerations', 'acceleration')):
+            if not k:
+                continue
+            lo_lin = arr[:, li, 0:3]
+            up_lin = arr[:, ui, 0:3]
+            flag((np.abs(up_lin - lo_lin) > MATCH_TOL * (1.0 + np.abs(lo_lin))).any(axis=1),
+                 lambda i, lo_lin=lo_lin, up_lin=up_lin, name=name, what=what:
+                 f'points[0].{name}[{ui}].linear: the upper platform\'s linear {what} must '
+                 f'equal the lower platform\'s {vals(lo_lin[i])} (H moves with G) '
+                 f'(value: {vals(up_lin[i])})')
+            w = arr[:, li, 3:6]
+            flag((np.abs(w) > MATCH_TOL).any(axis=1), lambda i, w=w, name=name, what=what:
+                 f'points[0].{name}[{li}].angular: the lower platform does not rotate: its '
+                 f'angular {what} must be zero (tolerance {MATCH_TOL:g}) (value: {vals(w[i])})')
+    state = PlatformState(position=G, velocity=vel[:, li if nv else 0, 0:3],
+                          acceleration=acc[:, li if na else 0, 0:3], quaternion=Q,
+                          angular_velocity=vel[:, ui if nv else 1, 3:6],
+                          angular_acceleration=acc[:, ui if na else 1, 3:6])
     return state, reasons
+
+
+def _from_message(msg, position: int, base_frame: str, h: float):
+    """One message through the node's own validation (the per-message fallback, and every
+    setpoint with several points: the node validates all of them)."""
+    try:
+        sample, _, _, _ = conversions.setpoint_sample(msg, base_frame, h)
+        if len(msg.points) > 1:
+            conversions.setpoint_state(msg, base_frame, h)
+    except HybridRobotError as err:
+        return None, _err_text(err)
+    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return (position, stamp, sample), None
+
+
+def _err_text(err: HybridRobotError) -> str:
+    return f'{err.field}: {err.reason} (value: {err.value!r})'
 
 
 def decode(arrays, first_index: int, h: float, base_frame: str = DEFAULT_BASE_FRAME
            ) -> tuple[Setpoints, list[tuple[int, str]]]:
     """Setpoints of one chunk's messages (a :class:`~.reader.MessageArrays` of the setpoint
     channel). ``first_index`` is the topic index of its first message. Returns the valid
-    setpoints and ``[(index, reason)]`` of the rejected ones (before the library's checks)."""
-    n = len(arrays)
-    groups: list[_Group] = []
+    setpoints (``points[0]`` of each) and ``[(index, reason)]`` of the rejected ones (before
+    the library's checks)."""
     rejected: list[tuple[int, str]] = []
+    parts = []          # (positions, stamps, state)
+    slow: list[int] = []
     for size, idx in cdr.split_by_size(arrays.size):
         sub = arrays.select(idx)
         rows = sub.uniform_rows()
         layouts, fallback = cdr.group_layouts(rows, cdr.MULTI_DOF_JOINT_TRAJECTORY)
+        slow.extend(int(j) for j in idx[fallback])
         for lay, mask in layouts:
-            groups.append(_group_from_layout(lay, rows[mask], idx[mask]))
-        for j in idx[fallback]:
-            try:
-                msg = cdr.deserialize_rclpy(arrays.data(int(j)), SETPOINT_TYPE)
-            except Exception as err:  # rclpy raises plain exceptions on bad CDR
-                rejected.append((first_index + int(j), f'cannot deserialize: {err}'))
+            if lay.counts[('points',)] > 1:
+                slow.extend(int(j) for j in idx[mask])
                 continue
-            groups.append(_group_from_message(msg, int(j)))
-    pos_parts, states, reasons_all = [], [], []
-    for g in groups:
-        err = _group_error(g, base_frame)
-        if err is not None:
-            rejected.extend((first_index + int(j), err) for j in g.rows)
-            continue
-        state, reasons = _row_checks(g, h)
-        ok = np.array([r is None for r in reasons], dtype=bool)
-        rejected.extend((first_index + int(j), r) for j, r in zip(g.rows, reasons)
-                        if r is not None)
-        pos_parts.append(g.rows[ok])
-        states.append((state, ok, g.stamp_ns[ok]))
-    if not pos_parts:
-        empty = np.empty((0, 3))
-        return Setpoints(np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64),
-                         np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64),
-                         PlatformState(empty, empty, empty, np.empty((0, 4)), empty, empty)
-                         ), sorted(rejected)
-    pos = np.concatenate(pos_parts)
-    fields = [np.concatenate([getattr(s, f)[ok] for s, ok, _ in states])
-              for f in PlatformState.FIELDS]
-    stamp = np.concatenate([st for _, _, st in states])
+            g = _group_from_layout(lay, rows[mask], idx[mask])
+            err = _group_error(g, base_frame)
+            if err is not None:
+                rejected.extend((first_index + int(j), err) for j in g.rows)
+                continue
+            state, reasons = _row_checks(g, h)
+            ok = np.array([r is None for r in reasons], dtype=bool)
+            rejected.extend((first_index + int(j), r) for j, r in zip(g.rows, reasons)
+                            if r is not None)
+            parts.append((g.rows[ok], g.stamp_ns[ok],
+                          [getattr(state, f)[ok] for f in PlatformState.FIELDS]))
+    if slow:
+        good = []
+        for j in sorted(slow):
+            try:
+                msg = cdr.deserialize_rclpy(arrays.data(j), SETPOINT_TYPE)
+            except Exception as err:  # noqa: BLE001 - rclpy raises plain exceptions on bad CDR
+                rejected.append((first_index + j, f'cannot deserialize: {err}'))
+                continue
+            item, reason = _from_message(msg, j, base_frame, h)
+            if reason is not None:
+                rejected.append((first_index + j, reason))
+            else:
+                good.append(item)
+        if good:
+            parts.append((np.array([g[0] for g in good], dtype=np.int64),
+                          np.array([g[1] for g in good], dtype=np.int64),
+                          [np.array([g[2][k] for g in good], dtype=float) for k in range(6)]))
+    if not parts:
+        e3, e4 = np.empty((0, 3)), np.empty((0, 4))
+        z = np.empty(0, dtype=np.int64)
+        return Setpoints(z, z, z, z, PlatformState(e3, e3, e3, e4, e3, e3)), sorted(rejected)
+    pos = np.concatenate([p[0] for p in parts])
+    stamp = np.concatenate([p[1] for p in parts])
+    fields = [np.concatenate([p[2][k] for p in parts]) for k in range(6)]
     order = np.argsort(pos, kind='stable')
     pos = pos[order]
     return (Setpoints(first_index + pos, arrays.log_time[pos], arrays.publish_time[pos],
