@@ -1,0 +1,468 @@
+"""The ``inverse_dynamics`` node: setpoints in, actuator forces out (executable
+``inverse_dynamics_node``).
+
+Topics (relative names, so namespaces and remapping work):
+
+* subscribes ``setpoint`` (``trajectory_msgs/MultiDOFJointTrajectory``, layout in
+  :mod:`.conversions`);
+* publishes for ``points[0]`` of each valid setpoint, in this order, ``actuator_forces``
+  (``std_msgs/Float64MultiArray``, six values A..F, N -- the layout a
+  ``JointGroupEffortController`` takes on ``commands``), ``actuator_powers`` (W) and
+  ``actuator_states`` (``sensor_msgs/JointState``, names actuator_A..F, position lambda m,
+  velocity v m/s, effort f N, ``header.stamp`` = the setpoint's stamp); for a setpoint with
+  several points also ``actuator_trajectory`` (``trajectory_msgs/JointTrajectory``, computed
+  in one batch). All outputs reliable, keep last 10.
+* ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) at 1 Hz and promptly (at most every
+  20 ms) on a change of level or a new rejection.
+
+A bad setpoint (see :mod:`.conversions`; the library adds workspace and singularity checks)
+gets no output at all -- not even for its valid points -- a throttled log line and a
+diagnostic naming the message field and value. A computed output that is not six finite
+values is treated the same way. The node never judges a setpoint by the age of its stamp.
+
+Timeout: when no valid setpoint has arrived for ``input_timeout_s`` the level goes to WARN;
+``on_timeout: stop`` publishes nothing, ``hold_static`` publishes the static (gravity) forces
+at the last valid pose at the last input rate until a valid setpoint arrives.
+
+Parameters: the library's declaration table (MODEL_PARAMETERS + NODE_PARAMETERS), declared
+once with descriptors (:mod:`.parameters`). A change validates the whole new model and swaps
+it in whole (one attribute assignment) or is refused with a reason naming parameter and value.
+
+Command line: ``inverse_dynamics_node [--executor events|single] --ros-args ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from ..dynamics import inverse_dynamics, inverse_dynamics_one
+from ..errors import HybridRobotError
+from ..model import build_model
+from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
+from .conversions import (OutputError, check_batch, check_result, fill_joint_state,
+                          actuator_trajectory, message_error, setpoint_sample,
+                          setpoint_state)
+from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
+
+NODE_NAME = 'inverse_dynamics'
+
+OUTPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+"""Outputs and the setpoint subscription: reliable, keep last 10 (what a
+JointGroupEffortController subscribes with)."""
+
+DIAGNOSTICS_PERIOD_S = 1.0
+DIAGNOSTICS_MIN_INTERVAL_S = 0.02
+"""Extra diagnostics (level change, new rejection) are published at most this often."""
+LOG_THROTTLE_S = 1.0
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+_LEVEL_NAME = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+class InverseDynamicsNode(Node):
+    """See the module docstring. Raises :class:`HybridRobotError` (a ``ParameterError``) at
+    construction when the parameter overrides are invalid."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        table = MODEL_PARAMETERS + NODE_PARAMETERS
+        self._specs = {p.name: p for p in table}
+        values = declare_table(self, table)
+        self._model = build_model({n: values[n] for n in MODEL_PARAMETER_NAMES})
+        self._base_frame = coerce('base_frame', values['base_frame'])
+        self._timeout_s = coerce('input_timeout_s', values['input_timeout_s'])
+        self._on_timeout = coerce('on_timeout', values['on_timeout'])
+        known = set(self._specs) | {'use_sim_time'}
+        for name in sorted(set(getattr(self, '_parameter_overrides', {})) - known):
+            self.get_logger().warning(f'unknown parameter {name!r} in the overrides: ignored')
+        self._pending = None
+        self.add_pre_set_parameters_callback(self._pre_set_parameters)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        # state (touched only from this node's callbacks: one executor thread)
+        self._received = 0
+        self._valid = 0
+        self._rejected = 0
+        self._last_rejected = False
+        self._last_error: HybridRobotError | None = None
+        self._last_valid_mono: float | None = None
+        self._interval_s: float | None = None
+        self._last_pose = None  # (G, q_base_upper) of the last valid setpoint
+        self._last_stamp = None
+        self._mode = 'none yet'
+        self._condition = math.nan
+        self._min_singular = math.nan
+        self._timed_out = False
+        self._hold_timer = None
+        self._hold_error: str | None = None
+        self._published_level: int | None = None
+        self._diag_dirty = True
+        self._last_diag_mono = -math.inf
+        self._rate_hz = 0.0
+        self._rate_count = 0
+        self._rate_mono = time.monotonic()
+
+        self._pub_forces = self.create_publisher(Float64MultiArray, 'actuator_forces',
+                                                 OUTPUT_QOS)
+        self._pub_powers = self.create_publisher(Float64MultiArray, 'actuator_powers',
+                                                 OUTPUT_QOS)
+        self._pub_states = self.create_publisher(JointState, 'actuator_states', OUTPUT_QOS)
+        self._pub_trajectory = self.create_publisher(JointTrajectory, 'actuator_trajectory',
+                                                     OUTPUT_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._forces_msg = Float64MultiArray()
+        self._powers_msg = Float64MultiArray()
+        self._states_msg = JointState()
+        self._sub = self.create_subscription(MultiDOFJointTrajectory, 'setpoint',
+                                             self._on_setpoint, OUTPUT_QOS)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer)
+        self._watchdog = None
+        self._start_watchdog()
+        self.get_logger().info(
+            f'ready: setpoint -> actuator_forces, actuator_powers, actuator_states '
+            f'(base_frame {self._base_frame!r}, input_timeout_s {self._timeout_s:g}, '
+            f'on_timeout {self._on_timeout!r}, inertia.reference '
+            f'{self._model.parameters["inertia.reference"]!r})')
+
+    # -- the hot path -------------------------------------------------------------------------
+
+    def _on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
+        self._received += 1
+        model = self._model  # one read: a parameter swap between here and the end is not seen
+        try:
+            if len(msg.points) > 1:
+                self._on_trajectory(msg, model)
+                return
+            sample, mode, lo, up = setpoint_sample(msg, self._base_frame, model.h)
+            try:
+                res = inverse_dynamics_one(model, *sample)
+            except HybridRobotError as err:
+                raise message_error(err, lo, up) from err
+            check_result(res)
+        except HybridRobotError as err:
+            self._reject(err)
+            return
+        except Exception as err:  # noqa: BLE001 - never die in a callback
+            self._reject(OutputError('setpoint', None, f'internal error: {err!r}'))
+            return
+        fm = self._forces_msg
+        fm.data = res.force
+        self._pub_forces.publish(fm)
+        pm = self._powers_msg
+        pm.data = res.power
+        self._pub_powers.publish(pm)
+        self._pub_states.publish(fill_joint_state(self._states_msg, msg.header.stamp,
+                                                  self._base_frame, res))
+        self._accepted(msg, sample, mode, res)
+
+    def _on_trajectory(self, msg, model) -> None:
+        """Several points: validate all, compute points[0] on the single-sample path and the
+        whole trajectory in one batch; publish only if everything is valid."""
+        state, mode, lo, up = setpoint_state(msg, self._base_frame, model.h)
+        sample = tuple(tuple(getattr(state, f)[0].tolist()) for f in state.FIELDS)
+        try:
+            res = inverse_dynamics_one(model, *sample)
+            batch = inverse_dynamics(model, state)
+        except HybridRobotError as err:
+            raise message_error(err, lo, up) from err
+        check_result(res)
+        check_batch(batch)
+        fm = self._forces_msg
+        fm.data = res.force
+        self._pub_forces.publish(fm)
+        pm = self._powers_msg
+        pm.data = res.power
+        self._pub_powers.publish(pm)
+        self._pub_states.publish(fill_joint_state(self._states_msg, msg.header.stamp,
+                                                  self._base_frame, res))
+        traj = actuator_trajectory(msg.header, batch, [p.time_from_start for p in msg.points])
+        traj.header.frame_id = self._base_frame
+        self._pub_trajectory.publish(traj)
+        self._accepted(msg, sample, mode, res)
+
+    def _accepted(self, msg, sample, mode, res) -> None:
+        now = time.monotonic()
+        last = self._last_valid_mono
+        if last is not None:
+            dt = now - last
+            iv = self._interval_s
+            self._interval_s = dt if iv is None else iv + 0.1 * (dt - iv)
+        self._last_valid_mono = now
+        self._valid += 1
+        self._last_pose = (sample[0], sample[3])
+        self._last_stamp = msg.header.stamp
+        self._mode = mode
+        self._condition = res.condition
+        self._min_singular = res.min_singular_value
+        if self._last_rejected or self._timed_out or self._published_level != OK:
+            self._last_rejected = False
+            if self._timed_out:
+                self._timed_out = False
+                self._stop_hold()
+            self._mark_diagnostics()
+
+    def _reject(self, err: HybridRobotError) -> None:
+        self._rejected += 1
+        self._last_rejected = True
+        self._last_error = err
+        self.get_logger().warning(f'setpoint rejected, nothing published: {err}',
+                                  throttle_duration_sec=LOG_THROTTLE_S)
+        self._mark_diagnostics()
+
+    # -- timeout ------------------------------------------------------------------------------
+
+    def _start_watchdog(self) -> None:
+        if self._watchdog is not None:
+            self.destroy_timer(self._watchdog)
+        period = min(max(self._timeout_s / 4.0, 0.001), 0.25)
+        self._watchdog = self.create_timer(period, self._on_watchdog)
+
+    def _on_watchdog(self) -> None:
+        now = time.monotonic()
+        last = self._last_valid_mono
+        if not self._timed_out and last is not None and now - last > self._timeout_s:
+            self._timed_out = True
+            self.get_logger().warning(
+                f'no valid setpoint for {self._timeout_s:g} s: '
+                + ('publishing the static forces at the last valid pose'
+                   if self._on_timeout == 'hold_static' else 'publishing nothing'))
+            if self._on_timeout == 'hold_static':
+                self._start_hold()
+            self._mark_diagnostics()
+        if self._diag_dirty and now - self._last_diag_mono >= DIAGNOSTICS_MIN_INTERVAL_S:
+            self._publish_diagnostics()
+
+    def _start_hold(self) -> None:
+        if self._hold_timer is not None or self._last_pose is None:
+            return
+        period = self._interval_s if self._interval_s else self._timeout_s
+        period = min(max(period, 0.001), 1.0)
+        self._hold_timer = self.create_timer(period, self._on_hold)
+        self._on_hold()
+
+    def _stop_hold(self) -> None:
+        if self._hold_timer is not None:
+            self.destroy_timer(self._hold_timer)
+            self._hold_timer = None
+
+    def _on_hold(self) -> None:
+        G, q = self._last_pose
+        try:
+            res = inverse_dynamics_one(self._model, G, _ZERO3, _ZERO3, q, _ZERO3, _ZERO3)
+            check_result(res)
+        except HybridRobotError as err:
+            if self._hold_error is None:
+                self._mark_diagnostics()
+            self._hold_error = str(err)
+            self.get_logger().error(f'hold_static: cannot compute the static forces, '
+                                    f'nothing published: {err}',
+                                    throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        self._hold_error = None
+        fm = self._forces_msg
+        fm.data = res.force
+        self._pub_forces.publish(fm)
+        pm = self._powers_msg
+        pm.data = res.power
+        self._pub_powers.publish(pm)
+        self._pub_states.publish(fill_joint_state(self._states_msg,
+                                                  self.get_clock().now().to_msg(),
+                                                  self._base_frame, res))
+
+    # -- diagnostics --------------------------------------------------------------------------
+
+    def _mark_diagnostics(self) -> None:
+        self._diag_dirty = True
+        if time.monotonic() - self._last_diag_mono >= DIAGNOSTICS_MIN_INTERVAL_S:
+            self._publish_diagnostics()
+
+    def _level(self) -> tuple[int, str]:
+        if self._last_rejected:
+            e = self._last_error
+            return ERROR, f'setpoint rejected: {e.field}: {e.reason}'
+        if self._last_valid_mono is None:
+            return WARN, 'no valid setpoint received yet: publishing nothing'
+        if self._timed_out:
+            if self._on_timeout == 'hold_static':
+                if self._hold_error is not None:
+                    return ERROR, f'input timeout; cannot hold static: {self._hold_error}'
+                return WARN, (f'input timeout (no valid setpoint for {self._timeout_s:g} s): '
+                              'holding the static forces at the last valid pose')
+            return WARN, (f'input timeout (no valid setpoint for {self._timeout_s:g} s): '
+                          'publishing nothing')
+        return OK, f'ok ({self._mode})'
+
+    def _on_diagnostics_timer(self) -> None:
+        now = time.monotonic()
+        dt = now - self._rate_mono
+        if dt > 0:
+            self._rate_hz = (self._received - self._rate_count) / dt
+        self._rate_count = self._received
+        self._rate_mono = now
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        level, message = self._level()
+        e = self._last_error
+        age = math.nan
+        now = self.get_clock().now()
+        if self._last_stamp is not None:
+            s = self._last_stamp
+            age = (now.nanoseconds - (s.sec * 1_000_000_000 + s.nanosec)) * 1e-9
+        values = [
+            ('input rate (Hz)', f'{self._rate_hz:.6g}'),
+            ('mode', self._mode),
+            ('setpoints received', str(self._received)),
+            ('setpoints accepted', str(self._valid)),
+            ('rejection count', str(self._rejected)),
+            ('last rejection field', e.field if e else ''),
+            ('last rejection value', _short(e.value) if e else ''),
+            ('last rejection reason', e.reason if e else ''),
+            ('last rejection leg', (e.leg or '') if e else ''),
+            ('J_lambda condition', f'{self._condition:.6g}'),
+            ('J_lambda min singular value', f'{self._min_singular:.6g}'),
+            ('input age (s)', f'{age:.6g}'),
+            ('timed out', str(self._timed_out).lower()),
+            ('on_timeout', self._on_timeout),
+            ('input_timeout_s', f'{self._timeout_s:g}'),
+            ('inertia.reference', self._model.parameters['inertia.reference']),
+        ]
+        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: inverse dynamics',
+                                  message=message, hardware_id='hybrid_robot',
+                                  values=[KeyValue(key=k, value=v) for k, v in values])
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = now.to_msg()
+        self._pub_diag.publish(arr)
+        self._published_level = level
+        self._diag_dirty = False
+        self._last_diag_mono = time.monotonic()
+
+    # -- parameters ---------------------------------------------------------------------------
+
+    def _pre_set_parameters(self, parameters):
+        return integers_to_doubles(self._specs, parameters)
+
+    def _validate_parameters(self, parameters) -> SetParametersResult:
+        """Validate the whole batch and the whole new model; accept by default."""
+        self._pending = None
+        model_over = {}
+        node_values = {}
+        try:
+            for p in parameters:
+                spec = self._specs.get(p.name)
+                if spec is None:
+                    continue
+                if p.type_ != ros_type(spec):
+                    return SetParametersResult(
+                        successful=False, reason=f'{p.name}: expected {spec.type}, got '
+                        f'{describe_type(p)} (value: {p.value!r})')
+                value = list(p.value) if spec.type == 'double_array' else p.value
+                if p.name in MODEL_PARAMETER_NAMES:
+                    model_over[p.name] = value
+                else:
+                    node_values[p.name] = coerce(p.name, value)
+            model = self._model.with_overrides(model_over) if model_over else None
+        except HybridRobotError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self._pending = (model, node_values)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters) -> None:
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return
+        model, node_values = pending
+        if model is not None:
+            self._model = model  # swapped in whole; the next output uses it
+            self.get_logger().info('model updated: ' + ', '.join(
+                f'{p.name}={p.value!r}' for p in parameters if p.name in MODEL_PARAMETER_NAMES))
+        if 'input_timeout_s' in node_values:
+            self._timeout_s = node_values['input_timeout_s']
+            self._start_watchdog()
+        if 'on_timeout' in node_values:
+            self._on_timeout = node_values['on_timeout']
+            if self._timed_out:
+                if self._on_timeout == 'hold_static':
+                    self._start_hold()
+                else:
+                    self._stop_hold()
+        self._mark_diagnostics()
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 200 else text[:197] + '...'
+
+
+# ---------------------------------------------------------------------------------------------
+
+def make_executor(kind: str, context=None):
+    """``'events'``: rclpy.experimental.EventsExecutor; ``'single'``: SingleThreadedExecutor."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(executor, context=None) -> None:
+    """Spin until shutdown. ``EventsExecutor.spin()`` does not return on a signal in this
+    rclpy, so both executors are driven by ``spin_once`` with a timeout."""
+    ok = (context or rclpy.get_default_context()).ok
+    while ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
+DEFAULT_EXECUTOR = 'single'
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog='inverse_dynamics_node',
+                                     description='Inverse dynamics of the hybrid robot.')
+    parser.add_argument('--executor', choices=('events', 'single'), default=DEFAULT_EXECUTOR,
+                        help=f'rclpy executor (default {DEFAULT_EXECUTOR})')
+    return parser.parse_args(argv)
+
+
+def main(args=None) -> int:
+    argv = list(sys.argv if args is None else args)
+    rclpy.init(args=argv)
+    opts = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    try:
+        node = InverseDynamicsNode()
+    except HybridRobotError as err:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
+        rclpy.try_shutdown()
+        return 1
+    executor = make_executor(opts.executor)
+    executor.add_node(node)
+    try:
+        spin(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

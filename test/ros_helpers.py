@@ -1,0 +1,250 @@
+"""Shared helpers for the node tests: the ROS environment of ``scripts/env.sh``, starting the
+installed executables the way ``ros2 run`` finds them (ament index ->
+``<prefix>/lib/hybrid_robot_dynamics/<exe>``), and an rclpy side in the test process (its own
+context, an executor thread, collecting subscriptions, bounded waits).
+
+Every test run gets its own ROS_DOMAIN_ID (derived from the pid, 1..100) and
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, set here before any rclpy context exists.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import pathlib
+import signal
+import subprocess
+import tempfile
+import threading
+import time
+from typing import Callable
+
+import pytest
+
+PKG = 'hybrid_robot_dynamics'
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+INSTALL = ROOT / 'install'
+
+DOMAIN_ID = 1 + (os.getpid() * 7919) % 100
+os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_LOCALHOST_ONLY', None)
+
+START_TIMEOUT_S = 20.0
+"""Bound for a node to appear (a Python start with the ROS wheels takes ~0.5-1 s; CI is slow)."""
+
+
+def wait_until(predicate: Callable[[], object], timeout: float, what: str,
+               poll: float = 0.002):
+    """Poll ``predicate`` until it returns a truthy value (returned) or fail after ``timeout``
+    seconds with ``what`` in the message."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
+        time.sleep(poll)
+
+
+@functools.lru_cache(maxsize=1)
+def ros_env() -> dict[str, str]:
+    """The environment ``source scripts/env.sh`` gives (install/setup.bash + the venv's ROS
+    wheels), plus this run's ROS_DOMAIN_ID and LOCALHOST discovery."""
+    if not (INSTALL / 'setup.bash').is_file():
+        pytest.fail(f'{INSTALL}/setup.bash not found: run `make build` first '
+                    '(`make test` does that for you)')
+    out = subprocess.run(
+        ['bash', '-c', f'source {ROOT}/scripts/env.sh >/dev/null && env -0'],
+        capture_output=True, check=True, timeout=60, cwd=ROOT).stdout
+    env = dict(item.split('=', 1) for item in out.decode().split('\0') if '=' in item)
+    env['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_COLORIZED_OUTPUT'] = '0'
+    return env
+
+
+def package_prefix(env: dict[str, str] | None = None) -> pathlib.Path:
+    """The package's install prefix, found like ament_index_python.get_package_prefix."""
+    env = env or ros_env()
+    for prefix in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        marker = pathlib.Path(prefix, 'share', 'ament_index', 'resource_index', 'packages', PKG)
+        if prefix and marker.is_file():
+            return pathlib.Path(prefix)
+    pytest.fail(f'package {PKG} not found on AMENT_PREFIX_PATH '
+                f'{env.get("AMENT_PREFIX_PATH")!r}: run `make build`')
+
+
+def executable(name: str) -> pathlib.Path:
+    """``<prefix>/lib/hybrid_robot_dynamics/<name>`` (what ``ros2 run`` executes)."""
+    exe = package_prefix() / 'lib' / PKG / name
+    if not (exe.is_file() and os.access(exe, os.X_OK)):
+        pytest.fail(f'{exe} is not an installed executable: run `make build`')
+    return exe
+
+
+def params_file() -> pathlib.Path:
+    """The installed ``share/hybrid_robot_dynamics/config/hybrid_robot.yaml``."""
+    path = package_prefix() / 'share' / PKG / 'config' / 'hybrid_robot.yaml'
+    if not path.is_file():
+        pytest.fail(f'{path} missing: run `make build`')
+    return path
+
+
+class Process:
+    """An installed executable in its own process; output goes to temporary files."""
+
+    def __init__(self, name: str, *args: str, ros_args: tuple[str, ...] = (),
+                 params: pathlib.Path | str | None | bool = True):
+        self.name = name
+        cmd = [str(executable(name)), *args, '--ros-args']
+        if params is True:
+            params = params_file()
+        if params:
+            cmd += ['--params-file', str(params)]
+        cmd += list(ros_args)
+        self.cmd = cmd
+        self._out = tempfile.TemporaryFile()
+        self._err = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(cmd, env=ros_env(), stdout=self._out, stderr=self._err,
+                                     stdin=subprocess.DEVNULL)
+        self.returncode: int | None = None
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> tuple[str, str]:
+        texts = []
+        for f in (self._out, self._err):
+            f.seek(0)
+            texts.append(f.read().decode(errors='replace'))
+        return texts[0], texts[1]
+
+    def wait(self, timeout: float) -> int:
+        try:
+            self.returncode = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            out, err = self.output()
+            self.kill()
+            pytest.fail(f'{self.name} did not exit within {timeout:g} s\nstdout:\n{out}\n'
+                        f'stderr:\n{err}')
+        return self.returncode
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        """Send ``sig`` and wait for the exit status."""
+        if self.alive():
+            self.proc.send_signal(sig)
+        return self.wait(timeout)
+
+    def kill(self) -> None:
+        if self.alive():
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+
+
+class RosSide:
+    """rclpy in the test process: its own context and node, an executor thread, collecting
+    subscriptions and a setpoint publisher. Use as a context manager."""
+
+    def __init__(self, name: str = 'test_side'):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._lock = threading.Condition()
+        self.inbox: dict[str, list] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.02)
+            except Exception:  # noqa: BLE001 - context shut down under us
+                if not self.context.ok():
+                    return
+                raise
+
+    def subscribe(self, msg_type, topic: str, qos=10, key: str | None = None):
+        """Collect every message on ``topic`` into ``inbox[key or topic]`` as
+        ``(monotonic receive time, message)``."""
+        key = key or topic
+        with self._lock:
+            self.inbox.setdefault(key, [])
+
+        def cb(msg, key=key):
+            t = time.monotonic()
+            with self._lock:
+                self.inbox[key].append((t, msg))
+                self._lock.notify_all()
+        return self.node.create_subscription(msg_type, topic, cb, qos)
+
+    def count(self, key: str) -> int:
+        with self._lock:
+            return len(self.inbox.get(key, ()))
+
+    def messages(self, key: str, start: int = 0) -> list:
+        with self._lock:
+            return [m for _, m in self.inbox.get(key, ())[start:]]
+
+    def wait_count(self, key: str, n: int, timeout: float, what: str = '') -> list:
+        """Wait until ``inbox[key]`` holds at least ``n`` messages; return them all."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while len(self.inbox.get(key, ())) < n:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    got = len(self.inbox.get(key, ()))
+                    pytest.fail(f'timed out after {timeout:g} s waiting for {n} messages on '
+                                f'{key} (got {got}) {what}')
+                self._lock.wait(left)
+            return [m for _, m in self.inbox[key]]
+
+    def wait_message(self, key: str, predicate, start: int, timeout: float, what: str):
+        """The first message on ``key`` from index ``start`` that satisfies ``predicate``."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while True:
+                for _, m in self.inbox.get(key, ())[start:]:
+                    if predicate(m):
+                        return m
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    pytest.fail(f'timed out after {timeout:g} s waiting for {what} on {key}')
+                self._lock.wait(left)
+
+    def call(self, future, timeout: float = 10.0, what: str = 'a service response'):
+        """Wait (bounded) for a future completed by the executor thread."""
+        wait_until(future.done, timeout, what)
+        return future.result()
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def assert_clean_exit(proc: Process, rc: int, allowed=(0,)) -> None:
+    """Exit status in ``allowed`` and no Python traceback on stderr."""
+    out, err = proc.output()
+    assert rc in allowed, f'{proc.name} exited with {rc}\nstdout:\n{out}\nstderr:\n{err}'
+    assert 'Traceback' not in err and 'Traceback' not in out, \
+        f'{proc.name} printed a traceback\nstdout:\n{out}\nstderr:\n{err}'
