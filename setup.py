@@ -28,6 +28,10 @@ setup(
             'simulate = hybrid_robot_dynamics.cli:simulate_main',
             'inverse_dynamics_node = hybrid_robot_dynamics.ros.node:main',
             'setpoint_publisher = hybrid_robot_dynamics.ros.setpoint_publisher:main',
+            'bag_record = hybrid_robot_dynamics.bag.cli:record_main',
+            'bag_play = hybrid_robot_dynamics.bag.cli:play_main',
+            'bag_process = hybrid_robot_dynamics.bag.cli:process_main',
+            'bag_info = hybrid_robot_dynamics.bag.cli:info_main',
         ],
     },
 )

@@ -26,7 +26,8 @@ def _outputs(bag):
             forces += cdr.decode_float64_arrays(a)
         for _, a in r.iter_chunks(['/actuator_powers']):
             powers += cdr.decode_float64_arrays(a)
-        parts = [cdr.decode_joint_states(a) for _, a in r.iter_chunks(['/actuator_states'])]
+        parts = [cdr.decode_joint_states(a) for _, a in r.iter_chunks(['/actuator_states'])
+                 if len(a)]
     states = {k: (np.concatenate([p[k] for p in parts]) if k != 'name'
                   else sum((p[k] for p in parts), [])) for k in parts[0]}
     return np.array(forces), np.array(powers), states

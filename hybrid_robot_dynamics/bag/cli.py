@@ -36,7 +36,7 @@ def _play(args) -> int:
         remaps = dict(play.parse_remap(r) for r in args.remap)
         return play.run_play(args.bag, rate=args.rate, loop=args.loop, topics=args.topics,
                              remaps=remaps, wait_for_subscribers_s=args.wait_for_subscribers,
-                             stderr=sys.stderr)
+                             min_subscribers=args.min_subscribers, stderr=sys.stderr)
     except BagError as err:
         raise _cli_error(err) from err
 
@@ -124,6 +124,8 @@ def add_parsers(sub) -> None:
     pl.add_argument('--wait-for-subscribers', type=_non_negative, default=5.0, metavar='S',
                     help='wait up to S seconds for a matched subscriber on every played '
                          'topic before starting (5.0; 0: do not wait)')
+    pl.add_argument('--min-subscribers', type=int, default=1, metavar='N',
+                    help='subscribers each played topic must have matched before starting (1)')
     pl.set_defaults(func=_play)
 
     pr = sub.add_parser('process', help='a bag\'s setpoints through the inverse dynamics, '

@@ -46,7 +46,8 @@ def _qos(profiles: list):
 
 def run_play(bag: str, *, rate: float = 1.0, loop: bool = False,
              topics: Sequence[str] | None = None, remaps: dict | None = None,
-             wait_for_subscribers_s: float = 5.0, stderr: TextIO = sys.stderr,
+             wait_for_subscribers_s: float = 5.0, min_subscribers: int = 1,
+             stderr: TextIO = sys.stderr,
              node_name: str = 'hybrid_robot_dynamics_player') -> int:
     """Play ``bag`` (see the module docstring); returns 0 (also when stopped by SIGINT)."""
     remaps = remaps or {}
@@ -58,13 +59,13 @@ def run_play(bag: str, *, rate: float = 1.0, loop: bool = False,
         for src in remaps:
             if src not in reader.topics:
                 raise TopicError(f'{bag}: --remap {src}: no such topic in the bag')
-        return _play(reader, names, rate, loop, remaps, wait_for_subscribers_s, stderr,
-                     node_name)
+        return _play(reader, names, rate, loop, remaps, wait_for_subscribers_s,
+                     max(1, min_subscribers), stderr, node_name)
     finally:
         reader.close()
 
 
-def _play(reader, names, rate, loop, remaps, wait_s, stderr, node_name) -> int:
+def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name) -> int:
     import rclpy
     from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
@@ -88,10 +89,10 @@ def _play(reader, names, rate, loop, remaps, wait_s, stderr, node_name) -> int:
             pubs[name] = node.create_publisher(cls, remaps.get(name, name),
                                                _qos(info.offered_qos_profiles))
         deadline = time.monotonic() + wait_s
-        waiting = [n for n, p in pubs.items() if p.get_subscription_count() == 0]
+        waiting = [n for n, p in pubs.items() if p.get_subscription_count() < min_subs]
         while waiting and time.monotonic() < deadline and not stop['flag']:
             time.sleep(0.01)
-            waiting = [n for n, p in pubs.items() if p.get_subscription_count() == 0]
+            waiting = [n for n, p in pubs.items() if p.get_subscription_count() < min_subs]
         if waiting and wait_s > 0:
             print(f'play: warning: no subscriber after {wait_s:g} s on '
                   + ', '.join(remaps.get(n, n) for n in waiting) + '; playing anyway',

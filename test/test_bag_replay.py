@@ -1,0 +1,164 @@
+"""Replay over real DDS: the fixture's setpoints through a running node, recorded with
+``record``, equal the fixture's recorded outputs; ``process`` gives the same values offline;
+``play``/``record`` round trip (timing, rate, remap, waiting for a late subscriber, SIGINT,
+SIGKILL). Separate processes, installed executables, this run's own ROS_DOMAIN_ID."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+import pytest
+import ros_helpers
+from bag_helpers import FIXTURE
+from helpers import assert_close
+from test_bag_process import _outputs
+
+from hybrid_robot_dynamics.bag import process
+from hybrid_robot_dynamics.bag.reader import BagReader
+from hybrid_robot_dynamics.model import default_model
+
+N = 301
+OUTPUTS = ('/actuator_forces', '/actuator_powers', '/actuator_states')
+
+
+class Verb:
+    """``hybrid_robot_dynamics <verb>`` from the install (as ``ros2 run`` would find it)."""
+
+    def __init__(self, *args):
+        self.err = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(
+            [str(ros_helpers.executable('hybrid_robot_dynamics')), *map(str, args)],
+            env=ros_helpers.ros_env(), stdout=subprocess.DEVNULL, stderr=self.err,
+            stdin=subprocess.DEVNULL)
+
+    def stderr(self) -> str:
+        self.err.seek(0)
+        return self.err.read().decode(errors='replace')
+
+    def wait_text(self, text: str, count: int = 1, timeout: float = 20.0) -> None:
+        ros_helpers.wait_until(lambda: self.stderr().count(text) >= count
+                               or self.proc.poll() is not None, timeout,
+                               f'{count} x {text!r} from {self.proc.args}')
+        assert self.stderr().count(text) >= count, self.stderr()
+
+    def wait(self, timeout: float = 30.0) -> int:
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            pytest.fail(f'{self.proc.args} did not exit in {timeout} s:\n{self.stderr()}')
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 15.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        return self.wait(timeout)
+
+
+def _fixture_outputs(bag=FIXTURE):
+    return _outputs(bag)
+
+
+def _raw(bag, topic):
+    with BagReader(bag) as r:
+        return [(lt, bytes(d)) for _, lt, _, d in r.iter_messages([topic])]
+
+
+def test_fixture_holds_setpoints_and_node_outputs():
+    with BagReader(FIXTURE) as r:
+        assert {t: i.message_count for t, i in r.topics.items()} == {
+            '/setpoint': N, '/actuator_forces': N, '/actuator_powers': N,
+            '/actuator_states': N}
+        assert r.finalised
+
+
+def test_process_offline_equals_the_recorded_node(tmp_path):
+    rep = process.process_bag(FIXTURE, tmp_path / 'out', default_model())
+    assert (rep.total, rep.processed, rep.rejected) == (N, N, 0)
+    f_rec, p_rec, s_rec = _fixture_outputs()
+    f, p, s = _outputs(tmp_path / 'out')
+    assert_close(f, f_rec, atol=1e-12, what='forces: process vs recorded node')
+    assert_close(p, p_rec, atol=1e-12, what='powers: process vs recorded node')
+    for k in ('position', 'velocity', 'effort'):
+        assert_close(s[k], s_rec[k], atol=1e-12, what=f'states.{k}: process vs node')
+    assert s['stamp_ns'].tolist() == s_rec['stamp_ns'].tolist()
+    assert s['name'] == s_rec['name']
+
+
+def test_replay_fixture_through_the_node(tmp_path):
+    node = ros_helpers.Process('inverse_dynamics_node')
+    rec = None
+    try:
+        rec = Verb('record', '-o', tmp_path / 'replay', *OUTPUTS, '--max-messages', 3 * N)
+        rec.wait_text('record: subscribed to /actuator_', 3)
+        play = Verb('play', FIXTURE, '--topics', '/setpoint')
+        assert play.wait(60) == 0, play.stderr()
+        assert 'warning' not in play.stderr(), play.stderr()
+        assert f'published {N} messages' in play.stderr()
+        assert rec.wait(30) == 0, rec.stderr()
+    finally:
+        if rec is not None:
+            rec.stop()
+        node.stop()
+    f_rec, p_rec, s_rec = _fixture_outputs()
+    f, p, s = _outputs(tmp_path / 'replay')
+    assert len(f) == N, f'{len(f)} of {N} outputs arrived'
+    assert_close(f, f_rec, atol=1e-12, what='forces: replay vs fixture')
+    assert_close(p, p_rec, atol=1e-12, what='powers: replay vs fixture')
+    for k in ('position', 'velocity', 'effort'):
+        assert_close(s[k], s_rec[k], atol=1e-12, what=f'states.{k}: replay vs fixture')
+    assert s['stamp_ns'].tolist() == s_rec['stamp_ns'].tolist()
+
+
+def test_play_waits_for_a_late_subscriber_remaps_rate_and_sigint(tmp_path):
+    """play starts first and waits; the recorder comes 1.5 s later on the remapped topic and
+    still gets every message, in order and byte for byte, at rate 3 (1 s for 3 s of data);
+    SIGINT finalises the recording."""
+    play = Verb('play', FIXTURE, '--topics', '/setpoint', '--remap', '/setpoint:=/sp_copy',
+                '--rate', '3.0', '--wait-for-subscribers', '20')
+    time.sleep(1.5)
+    assert play.proc.poll() is None, play.stderr()
+    rec = Verb('record', '-o', tmp_path / 'copy', '/sp_copy')
+    try:
+        assert play.wait(60) == 0, play.stderr()
+        t_play = play.stderr()
+    finally:
+        assert rec.stop() == 0, rec.stderr()
+    assert 'warning' not in t_play and f'published {N} messages' in t_play, t_play
+    got = _raw(tmp_path / 'copy', '/sp_copy')
+    want = _raw(FIXTURE, '/setpoint')
+    assert [d for _, d in got] == [d for _, d in want]
+    span = (got[-1][0] - got[0][0]) / 1e9
+    want_span = (want[-1][0] - want[0][0]) / 1e9 / 3.0
+    assert abs(span - want_span) < 0.25, (span, want_span)
+    with BagReader(tmp_path / 'copy') as r:
+        assert r.finalised
+        info = r.topic('/sp_copy')
+        assert info.type == 'trajectory_msgs/msg/MultiDOFJointTrajectory'
+        assert info.offered_qos_profiles[0]['reliability'] == 'reliable'
+
+
+def test_sigkill_loses_at_most_the_last_second(tmp_path):
+    rec = Verb('record', '-o', tmp_path / 'killed', '/setpoint')
+    play = Verb('play', FIXTURE, '--topics', '/setpoint', '--wait-for-subscribers', '20')
+    try:
+        play.wait_text('play: playing')
+        time.sleep(2.0)
+        rec.wait_text('record: subscribed to /setpoint')
+        killed_at = time.time_ns()
+        rec.proc.kill()
+        rec.wait(10)
+    finally:
+        play.stop()
+    got = _raw(tmp_path / 'killed', '/setpoint')
+    want = _raw(FIXTURE, '/setpoint')
+    assert len(got) > 50, len(got)
+    assert [d for _, d in got] == [d for _, d in want[:len(got)]]
+    lost_s = (killed_at - got[-1][0]) / 1e9
+    assert lost_s <= 1.0, f'the last recorded message is {lost_s:.3f} s older than the kill'
+    with BagReader(tmp_path / 'killed') as r:
+        assert not r.finalised
+        assert r.topic('/setpoint').message_count == len(got)
