@@ -1,0 +1,185 @@
+"""``make demo``: the node and the setpoint publisher as separate processes, one pass of the
+``general`` scenario, ``out/demo.csv`` + ``out/demo.png`` + a summary.
+
+Run it in the ROS environment (``source scripts/env.sh`` after ``make build``)::
+
+    python -m hybrid_robot_dynamics.ros.demo [--out out] [--rate-hz 100.0]
+
+It starts the installed ``inverse_dynamics_node`` (``--params-file`` the installed
+``config/hybrid_robot.yaml``), waits until its outputs are matched, starts
+``setpoint_publisher`` (scenario general, loop false, rate_hz 100.0, waiting for the node's
+subscription), collects ``actuator_states`` and ``actuator_powers`` for the whole pass
+(301 samples at 100 Hz), writes the MODEL.md CSV (t = setpoint stamp - first stamp), the
+plot and the summary, checks the forces against the library, and stops both with SIGINT.
+Exit status 0 on success.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+PKG = 'hybrid_robot_dynamics'
+
+
+def _installed(name: str) -> tuple[pathlib.Path, pathlib.Path]:
+    """(executable, params file) found through the ament index, as ``ros2 run`` does."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    try:
+        prefix = pathlib.Path(get_package_prefix(PKG))
+    except PackageNotFoundError:
+        sys.exit(f'demo: package {PKG} is not on AMENT_PREFIX_PATH; run `make build` and '
+                 '`source scripts/env.sh` first')
+    exe = prefix / 'lib' / PKG / name
+    if not exe.is_file():
+        sys.exit(f'demo: {exe} not found; run `make build`')
+    return exe, prefix / 'share' / PKG / 'config' / 'hybrid_robot.yaml'
+
+
+def _wait(pred, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'timed out after {timeout:g} s waiting for {what}')
+        time.sleep(0.01)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--out', default='out', help='output directory (default out)')
+    parser.add_argument('--rate-hz', type=float, default=100.0,
+                        help='setpoint rate (default 100.0: t = 0, 0.01, ..., 3 s)')
+    parser.add_argument('--timeout', type=float, default=60.0,
+                        help='bound on the whole run, s (default 60)')
+    opts = parser.parse_args(argv)
+
+    env = dict(os.environ)
+    if 'ROS_DOMAIN_ID' not in env:  # keep clear of other runs on this machine
+        env['ROS_DOMAIN_ID'] = str(1 + (os.getpid() * 7919) % 100)
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')
+                       if k in env})
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from .. import report
+    from ..dynamics import inverse_dynamics, static_forces
+    from ..model import model_from_file
+    from ..trajectories import scenario_state
+
+    node_exe, params = _installed('inverse_dynamics_node')
+    pub_exe, _ = _installed('setpoint_publisher')
+    n_expected = int(round(3.0 * opts.rate_hz)) + 1
+
+    rclpy.init(args=['demo'])
+    node = rclpy.create_node('demo_listener')
+    qos = QoSProfile(depth=max(1000, 2 * n_expected))
+    states: list = []
+    powers: list = []
+    lock = threading.Lock()
+
+    def on_states(m):
+        with lock:
+            states.append(m)
+
+    def on_powers(m):
+        with lock:
+            powers.append(m)
+
+    s1 = node.create_subscription(JointState, 'actuator_states', on_states, qos)
+    s2 = node.create_subscription(Float64MultiArray, 'actuator_powers', on_powers, qos)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    procs: list[subprocess.Popen] = []
+    status = 1
+    try:
+        print(f'demo: ROS_DOMAIN_ID={env.get("ROS_DOMAIN_ID")}; starting {node_exe.name}')
+        procs.append(subprocess.Popen([str(node_exe), '--ros-args', '--params-file',
+                                       str(params)], env=env, stdin=subprocess.DEVNULL))
+        _wait(lambda: s1.get_publisher_count() >= 1 and s2.get_publisher_count() >= 1,
+              opts.timeout, 'inverse_dynamics_node outputs')
+        time.sleep(0.3)  # let the node's side of the match complete too
+        print(f'demo: starting {pub_exe.name} (general, one pass at {opts.rate_hz:g} Hz)')
+        procs.append(subprocess.Popen(
+            [str(pub_exe), '--ros-args', '--params-file', str(params),
+             '-p', 'scenario:=general', '-p', 'loop:=false',
+             '-p', f'rate_hz:={float(opts.rate_hz)!r}', '-p', 'wait_for_subscribers:=1'],
+            env=env, stdin=subprocess.DEVNULL))
+        _wait(lambda: len(states) >= n_expected and len(powers) >= n_expected
+              or any(p.poll() is not None for p in procs),
+              opts.timeout, f'{n_expected} actuator_states and actuator_powers')
+        if any(p.poll() is not None for p in procs):
+            raise RuntimeError('a demo process exited early: '
+                               + ', '.join(f'{p.args[0]} -> {p.returncode}' for p in procs))
+        with lock:
+            st = states[:n_expected]
+            pw = powers[:n_expected]
+        stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                           for m in st], dtype=np.int64)
+        t = (stamps - stamps[0]) / 1e9
+        lam = np.array([m.position for m in st])
+        vel = np.array([m.velocity for m in st])
+        force = np.array([m.effort for m in st])
+        power = np.array([m.data for m in pw])
+        out = pathlib.Path(opts.out)
+        out.mkdir(parents=True, exist_ok=True)
+        report.write_csv(str(out / 'demo.csv'), t, lam, vel, force, power)
+        title = 'general scenario through inverse_dynamics_node (DDS)'
+        report.plot(str(out / 'demo.png'), t, force, power, title)
+        model = model_from_file(str(params))
+        ref_state = scenario_state('general', t, model.h)
+        ref = inverse_dynamics(model, ref_state)
+        static = static_forces(model, ref_state.position[:1], ref_state.quaternion[:1])[0]
+        print(report.summary_text(t, force, power, static, title))
+        dev = float(np.max(np.abs(force - ref.force)))
+        print(f'max |f_node - f_library| over the pass = {dev:.3g} N '
+              f'(library batch on the stamps\' t grid)')
+        print(f'wrote {out / "demo.csv"} ({len(t)} rows) and {out / "demo.png"}')
+        status = 0 if dev < 1e-9 else 1
+        if status:
+            print('demo: the node\'s forces differ from the library\'s', file=sys.stderr)
+    except (TimeoutError, RuntimeError) as err:
+        print(f'demo: {err}', file=sys.stderr)
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in reversed(procs):
+            try:
+                rc = p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                rc = p.wait()
+            if rc != 0:
+                print(f'demo: {p.args[0]} exited with {rc}', file=sys.stderr)
+                status = status or 1
+        stop.set()
+        spinner.join(timeout=5)
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
