@@ -9,6 +9,7 @@ ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, set here before any rclpy context exist
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import pathlib
@@ -19,7 +20,16 @@ import threading
 import time
 from typing import Callable
 
+import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from hybrid_robot_dynamics import default_model, inverse_dynamics_one, scenario_state
+from hybrid_robot_dynamics.ros import conversions as conv
 
 PKG = 'hybrid_robot_dynamics'
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -248,3 +258,151 @@ def assert_clean_exit(proc: Process, rc: int, allowed=(0,)) -> None:
     assert rc in allowed, f'{proc.name} exited with {rc}\nstdout:\n{out}\nstderr:\n{err}'
     assert 'Traceback' not in err and 'Traceback' not in out, \
         f'{proc.name} printed a traceback\nstdout:\n{out}\nstderr:\n{err}'
+
+
+# ---------------------------------------------------------------------------------------------
+# The test side of one running node
+
+MODEL = default_model()
+TIMES = np.round(np.arange(0.0, 3.0001, 0.25), 10)
+STATE = scenario_state('general', TIMES, MODEL.h)
+SAMPLES = [tuple(tuple(getattr(STATE, f)[k].tolist()) for f in STATE.FIELDS)
+           for k in range(len(TIMES))]
+WAIT_S = 10.0
+
+
+def close(actual, expected, tol=1e-12, what=''):
+    a = np.asarray(actual, dtype=float)
+    e = np.asarray(expected, dtype=float)
+    assert a.shape == e.shape and np.allclose(a, e, rtol=0, atol=tol), \
+        f'{what}: got {a.tolist()}\nexpected {e.tolist()}\n(tolerance {tol:g})'
+
+
+class Link:
+    """The test side of one running node: publish setpoints, match outputs by stamp."""
+
+    def __init__(self, side):
+        self.side = side
+        self.pub = side.node.create_publisher(MultiDOFJointTrajectory, 'setpoint', 10)
+        self.subs = [side.subscribe(Float64MultiArray, 'actuator_forces'),
+                     side.subscribe(Float64MultiArray, 'actuator_powers'),
+                     side.subscribe(JointState, 'actuator_states'),
+                     side.subscribe(JointTrajectory, 'actuator_trajectory'),
+                     side.subscribe(DiagnosticArray, '/diagnostics')]
+        self.seq = 0
+        self.rejections = 0
+        self.model = MODEL  # the model the node is expected to use
+
+    def wait_matched(self):
+        wait_until(lambda: self.pub.get_subscription_count() >= 1
+                      and all(s.get_publisher_count() >= 1 for s in self.subs),
+                      START_TIMEOUT_S, 'the node to match setpoint and its outputs')
+        # both ends of a match need not be ready at the same instant: exchange until a
+        # setpoint gets through, then let the counts settle
+        # a setpoint sent before the match completed on both ends may be lost: send until one
+        # gets through; outputs of earlier ones (if any) arrive before it (ordered, reliable)
+        for _ in range(40):  # bounded: 40 x 0.25 s
+            msg = self.good()
+            self.publish(msg)
+            deadline = time.monotonic() + 0.25
+            while time.monotonic() < deadline:
+                if any(m.header.stamp == msg.header.stamp
+                       for m in self.side.messages('actuator_states')):
+                    break
+                time.sleep(0.005)
+            else:
+                continue
+            break
+        else:
+            pytest.fail('no setpoint got through to actuator_states within 10 s')
+        self.flush()
+
+    def flush(self):
+        """Wait until every output topic has the same number of messages (one per setpoint)."""
+        wait_until(lambda: self.side.count('actuator_forces')
+                      == self.side.count('actuator_powers')
+                      == self.side.count('actuator_states') > 0,
+                      WAIT_S, 'output counts to agree')
+
+    def stamp(self):
+        self.seq += 1
+        return Time(sec=1000 + self.seq, nanosec=self.seq)
+
+    def good(self, k=3, dynamic=True, swap=False):
+        msg = conv.setpoint_message([conv.setpoint_point(*SAMPLES[k], MODEL.h,
+                                                         dynamic=dynamic)],
+                                    'base_link', self.stamp())
+        if swap:
+            msg.joint_names.reverse()
+            p = msg.points[0]
+            p.transforms.reverse()
+            p.velocities.reverse()
+            p.accelerations.reverse()
+        return msg
+
+    def publish(self, msg):
+        self.pub.publish(msg)
+
+    def exchange(self, msg):
+        """Publish a setpoint that must be accepted; return (forces, powers, states) for it."""
+        start = self.side.count('actuator_states')
+        f0 = self.side.count('actuator_forces')
+        p0 = self.side.count('actuator_powers')
+        assert f0 == start == p0, 'output topics out of step before the exchange'
+        self.publish(msg)
+        st = self.side.wait_message(
+            'actuator_states', lambda m: m.header.stamp == msg.header.stamp, start, WAIT_S,
+            f'actuator_states with stamp {msg.header.stamp}')
+        states = self.side.messages('actuator_states', start)
+        assert states[0] is st, \
+            f'an earlier setpoint produced output: first state stamp {states[0].header.stamp}'
+        forces = self.side.wait_count('actuator_forces', start + 1, WAIT_S)[start]
+        powers = self.side.wait_count('actuator_powers', start + 1, WAIT_S)[start]
+        return forces, powers, st
+
+    def reject(self, msg, field):
+        """Publish a bad setpoint: a diagnostic names ``field``; a following good setpoint is
+        the first to produce output."""
+        d0 = self.side.count('/diagnostics')
+        self.rejections += 1
+        n = self.rejections
+        self.publish(msg)
+        diag = self.side.wait_message(
+            '/diagnostics', lambda m: diag_value(m, 'rejection count') == str(n), d0, WAIT_S,
+            f'diagnostics counting rejection {n} ({field})')
+        assert diag_value(diag, 'last rejection field') == field, \
+            f'diagnostic names {diag_value(diag, "last rejection field")!r}, expected ' \
+            f'{field!r}: {diag_value(diag, "last rejection reason")}'
+        good = self.good(k=5)
+        forces, _, _ = self.exchange(good)
+        close(forces.data, inverse_dynamics_one(self.model, *SAMPLES[5]).force,
+              what='forces after a rejected setpoint')
+        return diag
+
+
+def diag_value(arr, key):
+    for status in arr.status:
+        for kv in status.values:
+            if kv.key == key:
+                return kv.value
+    return None
+
+
+
+
+@contextlib.contextmanager
+def running_node(test_name: str, *args: str, ros_args: tuple[str, ...] = ()):
+    """Start the installed node, match it, yield a :class:`Link`; at the end stop it with
+    SIGINT and check it was alive and exits cleanly."""
+    with RosSide(test_name) as side:
+        proc = Process('inverse_dynamics_node', *args, ros_args=ros_args)
+        link = Link(side)
+        link.proc = proc
+        try:
+            link.wait_matched()
+            yield link
+        finally:
+            alive = proc.alive()
+            rc = proc.stop()
+            assert_clean_exit(proc, rc)
+            assert alive, 'the node died during the tests'
