@@ -430,6 +430,20 @@ def spin(executor, context=None) -> None:
         executor.spin_once(timeout_sec=0.1)
 
 
+def init_or_explain(argv, name: str) -> bool:
+    """``rclpy.init``; if rcl refuses the arguments (e.g. a params file with a mixed
+    integer/double array, which rcl's YAML parser rejects), log one line and return False."""
+    try:
+        rclpy.init(args=argv)
+    except RuntimeError as err:  # rclpy's RCLError
+        text = str(err).splitlines()[0] if str(err) else repr(err)
+        hint = (' -- write every number of a double array with a decimal point, e.g. '
+                '[0.0, 0.0, -9.81]') if 'same type' in text else ''
+        rclpy.logging.get_logger(name).fatal(f'cannot start: {text}{hint}')
+        return False
+    return True
+
+
 DEFAULT_EXECUTOR = 'single'
 
 
@@ -441,27 +455,41 @@ def parse_args(argv):
     return parser.parse_args(argv)
 
 
-def main(args=None) -> int:
-    argv = list(sys.argv if args is None else args)
-    rclpy.init(args=argv)
-    opts = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+def run(factory, name: str, executor_kind: str = DEFAULT_EXECUTOR) -> int:
+    """Create the executor, then the node (``factory()``), spin until shutdown, clean up.
+    Returns the exit status: 0 after SIGINT / SIGTERM (also during start-up), 1 if the node
+    refuses its parameters (one fatal log line, no traceback). Call after ``rclpy.init``."""
+    executor = node = None
+    status = 0
     try:
-        node = InverseDynamicsNode()
-    except HybridRobotError as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 1
-    executor = make_executor(opts.executor)
-    executor.add_node(node)
-    try:
+        executor = make_executor(executor_kind)  # first: a signal from here on is handled
+        node = factory()
+        executor.add_node(node)
         spin(executor)
+    except HybridRobotError as err:
+        rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
+        status = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # shut down by a signal while starting (rcl refuses to create entities then)
     finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return status
+
+
+def main(args=None) -> int:
+    argv = list(sys.argv if args is None else args)
+    if not init_or_explain(argv, NODE_NAME):
+        return 1
+    opts = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    return run(InverseDynamicsNode, NODE_NAME, opts.executor)
 
 
 if __name__ == '__main__':

@@ -31,7 +31,6 @@ import sys
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,7 +40,7 @@ from ..errors import HybridRobotError
 from ..params import spec
 from ..trajectories import SCENARIOS, scenario_state, time_grid
 from .conversions import setpoint_message, state_points
-from .node import OUTPUT_QOS
+from .node import OUTPUT_QOS, init_or_explain, run
 from .parameters import declare_table
 
 NODE_NAME = 'setpoint_publisher'
@@ -129,25 +128,14 @@ class SetpointPublisher(Node):
 
 def main(args=None) -> int:
     argv = list(sys.argv if args is None else args)
-    rclpy.init(args=argv)
+    if not init_or_explain(argv, NODE_NAME):
+        return 1
     try:
-        node = SetpointPublisher()
-    except (HybridRobotError, InvalidParameterTypeException) as err:
+        return run(SetpointPublisher, NODE_NAME, 'single')
+    except InvalidParameterTypeException as err:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
 
 
 if __name__ == '__main__':

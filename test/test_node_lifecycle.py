@@ -1,0 +1,104 @@
+"""Start-up with params files (integers converted, bad values stop the node with one line) and
+clean shutdown on SIGINT / SIGTERM, idle and under a 1 kHz stream, with no traceback."""
+
+from __future__ import annotations
+
+import signal
+
+import pytest
+from rcl_interfaces.msg import ParameterType
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+
+import ros_helpers as rh
+from hybrid_robot_dynamics import inverse_dynamics_one
+from ros_helpers import MODEL, SAMPLES, close
+
+
+@pytest.fixture(scope='module')
+def side():
+    with rh.RosSide('test_node_lifecycle') as side:
+        yield side
+
+
+def wait_node(side, name, proc):
+    def up():
+        if not proc.alive():
+            out, err = proc.output()
+            pytest.fail(f'{proc.name} exited early ({proc.proc.returncode})\n{out}\n{err}')
+        return name in side.node.get_node_names()
+    rh.wait_until(up, rh.START_TIMEOUT_S, f'node {name} in the graph', poll=0.02)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_idle_node_exits_cleanly(side, sig):
+    proc = rh.Process('inverse_dynamics_node')
+    wait_node(side, 'inverse_dynamics', proc)
+    rh.assert_clean_exit(proc, proc.stop(sig))
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_streaming_node_and_publisher_exit_cleanly(side, sig):
+    from std_msgs.msg import Float64MultiArray
+    key = f'forces_{sig.name}'
+    sub = side.subscribe(Float64MultiArray, 'actuator_forces', key=key)
+    node = rh.Process('inverse_dynamics_node', '--executor', 'events')
+    pub = rh.Process('setpoint_publisher', ros_args=('-p', 'loop:=true', '-p',
+                                                     'rate_hz:=1000.0'))
+    try:
+        side.wait_count(key, 200, rh.START_TIMEOUT_S, 'from the 1 kHz stream')
+        rh.assert_clean_exit(node, node.stop(sig))
+        rh.assert_clean_exit(pub, pub.stop(sig))
+    finally:
+        node.kill()
+        pub.kill()
+        side.node.destroy_subscription(sub)
+
+
+def write_params(tmp_path, body):
+    path = tmp_path / 'params.yaml'
+    path.write_text('/**:\n  ros__parameters:\n' + body)
+    return path
+
+
+def test_integers_in_params_file_are_converted(side, tmp_path):
+    path = write_params(tmp_path, '    inertia:\n      lower_platform_mass: 6\n'
+                                  '    gravity: [0, 0, -10]\n')
+    with rh.running_node('test_node_lifecycle_ints', ros_args=('--params-file', str(path))
+                         ) as link:
+        client = AsyncParameterClient(link.side.node, 'inverse_dynamics')
+        assert client.wait_for_services(timeout_sec=rh.START_TIMEOUT_S)
+        names = ['inertia.lower_platform_mass', 'gravity']
+        res = link.side.call(client.get_parameters(names))
+        assert res.values[0].type == ParameterType.PARAMETER_DOUBLE
+        assert res.values[1].type == ParameterType.PARAMETER_DOUBLE_ARRAY
+        assert parameter_value_to_python(res.values[0]) == 6.0
+        model = MODEL.with_overrides({'inertia.lower_platform_mass': 6.0,
+                                      'gravity': [0.0, 0.0, -10.0]})
+        link.model = model
+        forces, _, _ = link.exchange(link.good(3))
+        close(forces.data, inverse_dynamics_one(model, *SAMPLES[3]).force,
+              what='forces with integer params-file values')
+    out, err = link.proc.output()
+    assert 'integer 6 taken as 6.0' in out + err
+
+
+@pytest.mark.parametrize('body, words', [
+    ('    inertia:\n      cylinder_mass: heavy\n', ['inertia.cylinder_mass', '2.0']),
+    ('    inertia:\n      cylinder_mass: true\n', ['inertia.cylinder_mass', '2.0']),
+    ('    inertia:\n      cylinder_mass: -1.0\n', ['inertia.cylinder_mass', '-1']),
+    ('    geometry:\n      piston_length: 2.0\n', ['geometry.piston_length']),
+    ('    gravity: [0, 0, -9.81]\n', ['decimal point']),
+    ('    on_timeout: panic\n', ['on_timeout', 'panic']),
+], ids=['string', 'bool', 'negative', 'piston_too_long', 'mixed_array', 'bad_choice'])
+def test_bad_params_file_stops_with_one_line(tmp_path, body, words):
+    path = write_params(tmp_path, body)
+    proc = rh.Process('inverse_dynamics_node', ros_args=('--params-file', str(path)))
+    rc = proc.wait(rh.START_TIMEOUT_S)
+    out, err = proc.output()
+    assert rc == 1, f'exit status {rc}\n{out}\n{err}'
+    assert 'Traceback' not in out + err, out + err
+    fatal = [line for line in (out + err).splitlines() if 'cannot start' in line]
+    assert len(fatal) == 1, out + err
+    for w in words:
+        assert w in fatal[0], f'{w!r} not in {fatal[0]!r}'
