@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from bag_helpers import (assert_one_line_error, general_setpoints, reference_outputs,
                          run_cli, write_setpoint_bag)
+from bag_helpers import FIXTURE as FIXTURE_SETPOINTS
 from helpers import assert_close
 
 from hybrid_robot_dynamics.bag import cdr, process, setpoint
@@ -272,3 +273,17 @@ def test_progress_bar_only_on_a_terminal(general_bag, tmp_path):
     plain = io.StringIO()
     process.process_bag(bag, tmp_path / 'b', default_model(), stderr=plain)
     assert plain.getvalue() == ''
+
+
+def test_process_does_not_need_rclpy(tmp_path):
+    """With the numpy codec, process never imports rclpy (nor does the CLI's parser)."""
+    import subprocess
+    import sys
+    code = ('import sys\n'
+            'from hybrid_robot_dynamics.cli import main\n'
+            f'rc = main(["process", {str(FIXTURE_SETPOINTS)!r}, "-o", {str(tmp_path / "o")!r}])\n'
+            'assert rc == 0, rc\n'
+            'assert not [m for m in sys.modules if m.startswith("rclpy")], "rclpy imported"\n')
+    p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr

@@ -162,3 +162,26 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     with BagReader(tmp_path / 'killed') as r:
         assert not r.finalised
         assert r.topic('/setpoint').message_count == len(got)
+
+
+def test_rosbags_written_bag_plays(tmp_path):
+    """A bag written by rosbags (rosbag2 version 9, MCAP storage) plays over DDS."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    want = _raw(FIXTURE, '/setpoint')[:60]
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(tmp_path / 'rb', version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/setpoint', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+                                typestore=ts)
+        for lt, d in want:
+            w.write(conn, lt, d)
+    rec = Verb('record', '-o', tmp_path / 'got', '/rb_setpoint', '--max-messages', 60)
+    play = Verb('play', tmp_path / 'rb', '--remap', '/setpoint:=/rb_setpoint',
+                '--rate', '4.0', '--wait-for-subscribers', '20')
+    try:
+        assert play.wait(60) == 0, play.stderr()
+        assert rec.wait(30) == 0, rec.stderr()
+    finally:
+        rec.stop()
+        play.stop()
+    assert [d for _, d in _raw(tmp_path / 'got', '/rb_setpoint')] == [d for _, d in want]
