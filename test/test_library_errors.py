@@ -84,7 +84,7 @@ def test_int_for_a_double_is_the_equal_double():
     m = build_model({'inertia.cylinder_mass': 2, 'gravity': [0, 0, -10],
                      'inertia.cylinder_diagonal': HEAVY_CYLINDER_DIAGONAL})
     assert m.m2 == 2.0 and type(m.m2) is float
-    assert m.parameters['gravity'] == [0.0, 0.0, -10.0]
+    assert list(m.parameters['gravity']) == [0.0, 0.0, -10.0]
     assert all(type(v) is float for v in m.parameters['gravity'])
 
 
