@@ -124,10 +124,15 @@ class SampleResult(NamedTuple):
 # The per-leg kernel: generic over Python floats and numpy arrays.
 
 def _leg_constants(model: RobotModel) -> tuple:
-    Au, An, Aw = model.leg_inertia_unw
-    gx, gy, gz = model.gravity
-    return (model.m1, model.m2, model.m3, Au, An, Aw, model.cross_inertia_z, gx, gy, gz,
-            model.l2 / 2, model.l3 / 2)
+    """The kernel's constants of a model, computed once per model (cached on it)."""
+    k = model.__dict__.get('_kernel_constants')
+    if k is None:
+        Au, An, Aw = model.leg_inertia_unw
+        gx, gy, gz = model.gravity
+        k = (model.m1, model.m2, model.m3, Au, An, Aw, model.cross_inertia_z, gx, gy, gz,
+             model.l2 / 2, model.l3 / 2)
+        object.__setattr__(model, '_kernel_constants', k)  # a derived cache, not a change
+    return k
 
 
 def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
@@ -142,7 +147,9 @@ def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, 
     """
     m1, m2, m3, Au, An, Aw, J1z, gx, gy, gz, hl2, hl3 = k
     L = sqrt(dx * dx + dy * dy + dz * dz)
-    iL = 1.0 / L
+    # "+ 1e-300" changes nothing for any leg inside the workspace; it keeps a collapsed or
+    # vertical leg from dividing by zero so that the caller's workspace check can name it
+    iL = 1.0 / (L + 1e-300)
     ux = dx * iL
     uy = dy * iL
     uz = dz * iL
@@ -161,7 +168,7 @@ def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, 
     cy = kz * ux - kx * uz
     cz = kx * uy - ky * ux
     rho = sqrt(cx * cx + cy * cy + cz * cz)
-    ir = 1.0 / rho
+    ir = 1.0 / (rho + 1e-300)
     nx = cx * ir
     ny = cy * ir
     nz = cz * ir
@@ -212,23 +219,103 @@ def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, 
     return L, Ld, ux, uy, uz, Wx, Wy, Wz, Tx, Ty, Tz, rho
 
 
-def _sym3_extreme_eigs(sqrt, acos, cos, clip, a11, a22, a33, a12, a13, a23):
-    """Largest and smallest eigenvalue of a symmetric 3x3 matrix (closed form, Smith 1961)."""
+def _sym3_extreme_eigs(ops, a11, a22, a33, a12, a13, a23):
+    """Largest and smallest eigenvalue of a symmetric 3x3 matrix, accurate to round-off.
+
+    The closed form (Smith 1961) is accurate for the eigenvalue that stands apart but loses
+    half the digits of a nearly repeated pair (acos near +-1). So: take the isolated one from
+    the closed form (the largest when the trigonometric argument r >= 0, else the smallest),
+    deflate with its eigenvector (a cross product of two rows of A - lambda I, well
+    conditioned because lambda is isolated) and get the pair from the 2x2 restriction of A to
+    the orthogonal plane. ``ops`` = (sqrt, acos, cos, clip, where, logical and, logical not):
+    math or numpy versions.
+    """
+    sqrt, acos, cos, clip, where, land, lnot = ops
     q = (a11 + a22 + a33) / 3.0
     b11 = a11 - q
     b22 = a22 - q
     b33 = a33 - q
     p1 = a12 * a12 + a13 * a13 + a23 * a23
-    p = sqrt((b11 * b11 + b22 * b22 + b33 * b33 + 2.0 * p1) / 6.0 + 1e-300)
+    p2 = b11 * b11 + b22 * b22 + b33 * b33 + 2.0 * p1
+    p = sqrt(p2 / 6.0 + 1e-300)
     ip = 1.0 / p
-    detB = (b11 * (b22 * b33 - a23 * a23) - a12 * (a12 * b33 - a23 * a13)
-            + a13 * (a12 * a23 - b22 * a13)) * ip * ip * ip
-    phi = acos(clip(0.5 * detB, -1.0, 1.0)) / 3.0
-    return q + 2.0 * p * cos(phi), q + 2.0 * p * cos(phi + 2.0943951023931957)
+    r = 0.5 * (b11 * (b22 * b33 - a23 * a23) - a12 * (a12 * b33 - a23 * a13)
+               + a13 * (a12 * a23 - b22 * a13)) * ip * ip * ip
+    phi = acos(clip(r, -1.0, 1.0)) / 3.0
+    top = q + 2.0 * p * cos(phi)
+    bottom = q + 2.0 * p * cos(phi + 2.0943951023931957)
+    if ops is _FLOAT_OPS and -0.99 < r < 0.99:
+        return top, bottom  # well separated: the closed form loses at most a digit
+    upper = r >= 0.0
+    iso = where(upper, top, bottom)
+    # eigenvector of the isolated eigenvalue: the longest cross product of rows of A - iso I
+    m11 = a11 - iso
+    m22 = a22 - iso
+    m33 = a33 - iso
+    c1x = a12 * a23 - a13 * m22        # row1 x row2
+    c1y = a13 * a12 - m11 * a23
+    c1z = m11 * m22 - a12 * a12
+    c2x = a12 * m33 - a13 * a23        # row1 x row3
+    c2y = a13 * a13 - m11 * m33
+    c2z = m11 * a23 - a12 * a13
+    c3x = m22 * m33 - a23 * a23        # row2 x row3
+    c3y = a23 * a13 - a12 * m33
+    c3z = a12 * a23 - m22 * a13
+    n1 = c1x * c1x + c1y * c1y + c1z * c1z
+    n2 = c2x * c2x + c2y * c2y + c2z * c2z
+    n3 = c3x * c3x + c3y * c3y + c3z * c3z
+    pick1 = land(n1 >= n2, n1 >= n3)
+    pick2 = n2 >= n3
+    vx = where(pick1, c1x, where(pick2, c2x, c3x))
+    vy = where(pick1, c1y, where(pick2, c2y, c3y))
+    vz = where(pick1, c1z, where(pick2, c2z, c3z))
+    nv = where(pick1, n1, where(pick2, n2, n3))
+    iv = 1.0 / sqrt(nv + 1e-300)
+    vx = vx * iv
+    vy = vy * iv
+    vz = vz * iv
+    # orthonormal basis (e1, e2) of the plane orthogonal to v
+    small_x = vx * vx < 0.5
+    tx = where(small_x, 1.0, 0.0)
+    ty = 1.0 - tx
+    e1x = vy * 0.0 - vz * ty           # v x t with t = x or y axis
+    e1y = vz * tx
+    e1z = vx * ty - vy * tx
+    ie = 1.0 / sqrt(e1x * e1x + e1y * e1y + e1z * e1z + 1e-300)
+    e1x = e1x * ie
+    e1y = e1y * ie
+    e1z = e1z * ie
+    e2x = vy * e1z - vz * e1y
+    e2y = vz * e1x - vx * e1z
+    e2z = vx * e1y - vy * e1x
+    A1x = a11 * e1x + a12 * e1y + a13 * e1z
+    A1y = a12 * e1x + a22 * e1y + a23 * e1z
+    A1z = a13 * e1x + a23 * e1y + a33 * e1z
+    d11 = e1x * A1x + e1y * A1y + e1z * A1z
+    d12 = e2x * A1x + e2y * A1y + e2z * A1z
+    d22 = (e2x * (a11 * e2x + a12 * e2y + a13 * e2z) + e2y * (a12 * e2x + a22 * e2y + a23 * e2z)
+           + e2z * (a13 * e2x + a23 * e2y + a33 * e2z))
+    mid = 0.5 * (d11 + d22)
+    half = 0.5 * (d11 - d22)
+    rad = sqrt(half * half + d12 * d12)
+    # a (nearly) triple eigenvalue has no usable eigenvector, but there the closed form is
+    # accurate relative to the eigenvalues themselves
+    usable = nv > 1e-24 * (p2 * p2 + 1e-300) * p2
+    return (where(land(usable, upper), top, where(usable, mid + rad, top)),
+            where(land(usable, lnot(upper)), bottom, where(usable, mid - rad, bottom)))
 
 
 def _fclip(x, lo, hi):
     return lo if x < lo else hi if x > hi else x
+
+
+def _fwhere(cond, a, b):
+    return a if cond else b
+
+
+_FLOAT_OPS = (math.sqrt, math.acos, math.cos, _fclip, _fwhere, lambda a, b: a and b,
+              lambda a: not a)
+_ARRAY_OPS = (np.sqrt, np.arccos, np.cos, np.clip, np.where, np.logical_and, np.logical_not)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -247,12 +334,12 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     """
     fields = (position, velocity, acceleration, angular_velocity, angular_acceleration)
     try:
-        Gx, Gy, Gz = (float(c) for c in position)
-        vGx, vGy, vGz = (float(c) for c in velocity)
-        aGx, aGy, aGz = (float(c) for c in acceleration)
-        qx, qy, qz, qw = (float(c) for c in quaternion)
-        wx, wy, wz = (float(c) for c in angular_velocity)
-        ex, ey, ez = (float(c) for c in angular_acceleration)
+        Gx, Gy, Gz = map(float, position)
+        vGx, vGy, vGz = map(float, velocity)
+        aGx, aGy, aGz = map(float, acceleration)
+        qx, qy, qz, qw = map(float, quaternion)
+        wx, wy, wz = map(float, angular_velocity)
+        ex, ey, ez = map(float, angular_acceleration)
     except (TypeError, ValueError):
         _raise_shape_error_one(fields, quaternion)
         raise  # pragma: no cover - _raise_shape_error_one always raises
@@ -384,14 +471,22 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     smin = math.sqrt(emin) if emin > 0.0 else 0.0
     if smin < MIN_SINGULAR_VALUE:
         _raise_singular(emin_l <= emin_u, smin, 0)
-    force = (fl[0], fl[1], fl[2], fu[0], fu[1], fu[2])
+    f0, f1, f2 = fl
+    f3, f4, f5 = fu
+    v0, v1, v2, v3, v4, v5 = vel
     if model.lower_yaw_free:
-        tau = Fpsi - sum(force[i] * dpsi[i] for i in range(6))
+        tau = Fpsi - (f0 * dpsi[0] + f1 * dpsi[1] + f2 * dpsi[2] + f3 * dpsi[3]
+                      + f4 * dpsi[4] + f5 * dpsi[5])
     else:
         tau = 0.0
-    return SampleResult(tuple(lam), tuple(vel), force,
-                        tuple(force[i] * vel[i] for i in range(6)), smin,
-                        math.sqrt(emax) / smin, tau)
+    power = (f0 * v0, f1 * v1, f2 * v2, f3 * v3, f4 * v4, f5 * v5)
+    cond = math.sqrt(emax) / smin
+    if not math.isfinite(f0 + f1 + f2 + f3 + f4 + f5 + v0 + v1 + v2 + v3 + v4 + v5
+                         + power[0] + power[1] + power[2] + power[3] + power[4] + power[5]
+                         + tau + cond):
+        _raise_overflow(0)
+    return SampleResult(tuple(lam), tuple(vel), (f0, f1, f2, f3, f4, f5), power, smin, cond,
+                        tau)
 
 
 def _solve3_float(cx, cy, cz, Fx, Fy, Fz):
@@ -419,10 +514,15 @@ def _gram_eigs_float(cx, cy, cz, scale):
     y0, y1, y2 = cy
     z0, z1, z2 = cz
     return _sym3_extreme_eigs(
-        math.sqrt, math.acos, math.cos, _fclip,
+        _FLOAT_OPS,
         scale * (x0 * x0 + y0 * y0 + z0 * z0), scale * (x1 * x1 + y1 * y1 + z1 * z1),
         scale * (x2 * x2 + y2 * y2 + z2 * z2), scale * (x0 * x1 + y0 * y1 + z0 * z1),
         scale * (x0 * x2 + y0 * y2 + z0 * z2), scale * (x1 * x2 + y1 * y2 + z1 * z2))
+
+
+def _raise_overflow(sample: int):
+    raise StateError('state', None, 'the velocities or accelerations are so large that the '
+                     'forces overflow to inf/NaN', sample=sample)
 
 
 def _raise_stroke(leg: int, lam: float, lo: float, hi: float, sample: int):
@@ -516,10 +616,11 @@ def inverse_dynamics(model: RobotModel, state: PlatformState) -> DynamicsResult:
     n = arrays[0].shape[0]
     out = [np.empty((n, 6)) for _ in range(4)] + [np.empty(n), np.empty(n), np.empty(n)]
     k = _leg_constants(model)
-    for start in range(0, n, BATCH_CHUNK):
-        stop = min(n, start + BATCH_CHUNK)
-        _batch_chunk(model, k, [a[start:stop] for a in arrays], [o[start:stop] for o in out],
-                     start)
+    with np.errstate(all='ignore'):  # bad poses are reported by the checks, not by warnings
+        for start in range(0, n, BATCH_CHUNK):
+            stop = min(n, start + BATCH_CHUNK)
+            _batch_chunk(model, k, [a[start:stop] for a in arrays],
+                         [o[start:stop] for o in out], start)
     return DynamicsResult(*out)
 
 
@@ -623,6 +724,10 @@ def _batch_chunk(model, k, arrays, out, offset):
                               - fu * (uxu * byu - uyu * bxu)))
     else:
         tau_out[:] = 0.0
+    bad = ~(np.isfinite(force).all(axis=1) & np.isfinite(power).all(axis=1)
+            & np.isfinite(vel).all(axis=1) & np.isfinite(tau_out) & np.isfinite(cond_out))
+    if bad.any():
+        _raise_overflow(offset + int(np.argmax(bad)))
 
 
 def _sum3(a):
@@ -664,7 +769,7 @@ def _solve3_array(cx, cy, cz, Fx, Fy, Fz):
 def _gram_eigs_array(cx, cy, cz, scale):
     def dot(i, j):
         return scale * (cx[i] * cx[j] + cy[i] * cy[j] + cz[i] * cz[j])
-    return _sym3_extreme_eigs(np.sqrt, np.arccos, np.cos, np.clip, dot(0, 0), dot(1, 1),
+    return _sym3_extreme_eigs(_ARRAY_OPS, dot(0, 0), dot(1, 1),
                               dot(2, 2), dot(0, 1), dot(0, 2), dot(1, 2))
 
 

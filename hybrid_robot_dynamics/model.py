@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Mapping
 
 import numpy as np
@@ -29,6 +30,9 @@ AZIMUTHS: tuple[float, ...] = (0.0, 2 * math.pi / 3, -2 * math.pi / 3) * 2
 @dataclass(frozen=True)
 class RobotModel:
     """Immutable robot model. Build it with :func:`build_model`; do not construct directly.
+
+    ``parameters``: the validated parameter set it was built from, read-only (arrays as
+    tuples).
 
     Geometry: ``R`` base radius, ``r`` platform radius, ``h`` module height, ``nu`` joint
     offset angle, ``l2`` cylinder length, ``l3`` piston length; derived ``delta``, ``beta``,
@@ -197,8 +201,9 @@ def build_model(overrides: Mapping[str, Any] | None = None,
         plat_off[k] = (r * math.cos(a + nu), r * math.sin(a + nu), 0.0)
     base_off.setflags(write=False)
     plat_off.setflags(write=False)
+    frozen = MappingProxyType({n: tuple(v) if isinstance(v, list) else v for n, v in p.items()})
     return RobotModel(
-        parameters=dict(p), R=R, r=r, h=h, nu=nu, l2=l2, l3=l3, delta=delta, beta=beta,
+        parameters=frozen, R=R, r=r, h=h, nu=nu, l2=l2, l3=l3, delta=delta, beta=beta,
         L0=L0, l1=l1, m1=p['inertia.cross_mass'], m2=m2, m3=m3,
         mp_lower=p['inertia.lower_platform_mass'], mp_upper=p['inertia.upper_platform_mass'],
         cross_inertia_z=p['inertia.cross_diagonal'][2], leg_inertia_unw=leg_unw,

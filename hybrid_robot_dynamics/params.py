@@ -177,7 +177,10 @@ def coerce(name: str, value: Any) -> Any:
     parameter and the value for a wrong type, a wrong length, a non-finite number or a value
     outside the declared range.
     """
-    p = spec(name)
+    try:
+        p = spec(name)
+    except ParameterError as err:
+        raise ParameterError(name, value, err.reason) from None
     if p.type == STRING:
         if not isinstance(value, str):
             raise ParameterError(name, value, f'expected a string, {p.range_text()}')
