@@ -42,7 +42,7 @@ def test_streaming_node_and_publisher_exit_cleanly(side, sig):
     from std_msgs.msg import Float64MultiArray
     key = f'forces_{sig.name}'
     sub = side.subscribe(Float64MultiArray, 'actuator_forces', key=key)
-    node = rh.Process('inverse_dynamics_node', '--executor', 'events')
+    node = rh.Process('inverse_dynamics_node', '--executor', 'single')  # default: events
     pub = rh.Process('setpoint_publisher', ros_args=('-p', 'loop:=true', '-p',
                                                      'rate_hz:=1000.0'))
     try:

@@ -444,7 +444,7 @@ def init_or_explain(argv, name: str) -> bool:
     return True
 
 
-DEFAULT_EXECUTOR = 'single'
+DEFAULT_EXECUTOR = 'events'
 
 
 def parse_args(argv):
