@@ -102,10 +102,8 @@ def publisher_main(opts) -> int:
     for i in range(n_total):
         target = start + i * period_ns
         delay = (target - time.monotonic_ns()) / 1e9
-        if delay > 0.0002:
-            time.sleep(delay - 0.0001)
-        while time.monotonic_ns() < target:
-            pass
+        if delay > 0:
+            time.sleep(delay)  # no busy wait: the send time is logged, jitter is harmless
         msg = msgs[i % n_slots]
         msg.header.stamp = Time(sec=i // 1_000_000, nanosec=i % 1_000_000)
         sends[i] = time.monotonic_ns()
