@@ -89,28 +89,73 @@ def test_process_offline_equals_the_recorded_node(tmp_path):
 
 
 def test_replay_fixture_through_the_node(tmp_path):
-    node = ros_helpers.Process('inverse_dynamics_node')
-    rec = None
-    try:
-        rec = Verb('record', '-o', tmp_path / 'replay', *OUTPUTS, '--max-messages', 3 * N)
-        rec.wait_text('record: subscribed to /actuator_', 3)
-        play = Verb('play', FIXTURE, '--topics', '/setpoint')
-        assert play.wait(60) == 0, play.stderr()
-        assert 'warning' not in play.stderr(), play.stderr()
-        assert f'published {N} messages' in play.stderr()
-        assert rec.wait(30) == 0, rec.stderr()
-    finally:
-        if rec is not None:
-            rec.stop()
-        node.stop()
+    """The node's publishers and the recorder's subscriptions match at their own pace, so the
+    recorder is first probed with setpoints of the test's own until it has recorded output on
+    every topic; only then are the fixture's setpoints played. The probes' outputs come first
+    (ordered, reliable) and are dropped by their stamps."""
+    bag = tmp_path / 'replay'
+    with ros_helpers.running_node('replay_side') as link:
+        rec = Verb('record', '-o', bag, *OUTPUTS)
+        try:
+            rec.wait_text('record: subscribed to /actuator_', 3)
+            probes = set()
+            for _ in range(40):  # bounded: 40 x 0.25 s
+                msg = link.good()
+                probes.add((msg.header.stamp.sec, msg.header.stamp.nanosec))
+                link.publish(msg)
+                deadline = time.monotonic() + 0.25
+                while time.monotonic() < deadline and \
+                        rec.stderr().count('record: first message on') < 3:
+                    time.sleep(0.01)
+                if rec.stderr().count('record: first message on') >= 3:
+                    break
+            else:
+                pytest.fail(f'the recorder got no output within 10 s:\n{rec.stderr()}')
+            start = link.side.count('actuator_states')
+            play = Verb('play', FIXTURE, '--topics', '/setpoint')
+            assert play.wait(60) == 0, play.stderr()
+            assert 'warning' not in play.stderr(), play.stderr()
+            assert f'published {N} messages' in play.stderr()
+            # every fixture output has reached the test side; wait until the recorder's
+            # metadata (rewritten at every chunk flush) stops growing, then stop it
+            link.side.wait_count('actuator_states', start + N, 30, 'fixture outputs')
+            _wait_quiescent(bag)
+        finally:
+            assert rec.stop() == 0, rec.stderr()
     f_rec, p_rec, s_rec = _fixture_outputs()
-    f, p, s = _outputs(tmp_path / 'replay')
-    assert len(f) == N, f'{len(f)} of {N} outputs arrived'
+    f, p, s = _outputs(bag)
+    stamps = [(int(ns) // 1_000_000_000, int(ns) % 1_000_000_000) for ns in s['stamp_ns']]
+    k = sum(1 for st in stamps if st in probes)
+    assert all(st in probes for st in stamps[:k]), 'probe outputs must all come first'
+    f, p = f[k:], p[k:]
+    s = {key: (v[k:] if key != 'name' else v) for key, v in s.items()}
+    assert len(f) == len(p) == len(s['stamp_ns']) == N, \
+        f'{len(f)}/{len(p)}/{len(s["stamp_ns"])} of {N} outputs recorded'
     assert_close(f, f_rec, atol=1e-12, what='forces: replay vs fixture')
     assert_close(p, p_rec, atol=1e-12, what='powers: replay vs fixture')
-    for k in ('position', 'velocity', 'effort'):
-        assert_close(s[k], s_rec[k], atol=1e-12, what=f'states.{k}: replay vs fixture')
+    for key in ('position', 'velocity', 'effort'):
+        assert_close(s[key], s_rec[key], atol=1e-12, what=f'states.{key}: replay vs fixture')
     assert s['stamp_ns'].tolist() == s_rec['stamp_ns'].tolist()
+
+
+def _wait_quiescent(bag, quiet_s: float = 1.5, timeout: float = 30.0) -> None:
+    """Wait until the recording's metadata.yaml message count has not changed for
+    ``quiet_s`` (the recorder rewrites it at every 0.5 s chunk flush)."""
+    from hybrid_robot_dynamics.bag import layout
+
+    deadline = time.monotonic() + timeout
+    last, since = None, time.monotonic()
+    while time.monotonic() < deadline:
+        try:
+            count = layout.read_metadata(bag).message_count
+        except Exception:  # noqa: BLE001 - not written yet, or being rewritten
+            count = None
+        if count != last:
+            last, since = count, time.monotonic()
+        elif count is not None and time.monotonic() - since >= quiet_s:
+            return
+        time.sleep(0.05)
+    pytest.fail(f'the recording {bag} kept growing for {timeout} s')
 
 
 def test_play_waits_for_a_late_subscriber_remaps_rate_and_sigint(tmp_path):

@@ -75,11 +75,16 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
             handle = writer.add_topic(name, type_name, profiles)
             now = time.time_ns
 
-            def callback(data, info, handle=handle):
+            first = [True]
+
+            def callback(data, info, handle=handle, first=first):
                 if stop['flag']:
                     return
                 writer.write(handle, now(), data, int(info.get('source_timestamp', 0)) or None)
                 count['n'] += 1
+                if first[0]:
+                    first[0] = False
+                    print(f'record: first message on {name}', file=stderr, flush=True)
                 if max_messages is not None and count['n'] >= max_messages:
                     stop['flag'] = True
 
