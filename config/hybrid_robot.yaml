@@ -26,8 +26,8 @@
       upper_platform_diagonal: [0.6, 0.6, 1.2] # Jp about H in the platform frame, kg m^2
     gravity: [0.0, 0.0, -9.81]      # m/s^2, base frame
     limits:                         # one value shared by all legs, or six (A..F)
-      stroke_min: [0.0]             # m; equal to stroke_max: no limit beyond the cylinder
-      stroke_max: [0.0]             # m
+      stroke_min: [0.0]             # m; 0: no bound beyond the cylinder
+      stroke_max: [0.0]             # m; 0: no bound beyond the cylinder
       max_speed: [0.0]              # m/s; 0: no limit
       max_force: [0.0]              # N; 0: no limit
       min_singular_value: 0.0       # normalised J_lambda margin; 0: none

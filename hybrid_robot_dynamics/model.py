@@ -46,7 +46,7 @@ class RobotModel:
     ``tangential``); ``lower_yaw_free``: the lower legs do not resist yaw (vertical axes), so
     the translation lock carries tau_lock.
     Limits (``limits.*``, expanded per leg): ``stroke_limits`` (6, 2) [min, max] of lambda
-    (-inf, inf where disabled), ``speed_limits`` (6,) and ``force_limits`` (6,) (inf where
+    (-inf / inf where a bound is 0, i.e. disabled), ``speed_limits`` (6,) and ``force_limits`` (6,) (inf where
     disabled), ``min_singular_value_limit``.
 
     Leg inertia: cylinder and piston share the leg's rotation, so their *central* inertias are
@@ -181,13 +181,13 @@ def build_model(overrides: Mapping[str, Any] | None = None,
     stroke = np.empty((6, 2))
     stroke[:, 0] = _per_leg(p, 'limits.stroke_min')
     stroke[:, 1] = _per_leg(p, 'limits.stroke_max')
+    stroke[stroke[:, 0] == 0.0, 0] = -math.inf  # 0: no bound beyond the cylinder
+    stroke[stroke[:, 1] == 0.0, 1] = math.inf
     for k in range(6):
-        if stroke[k, 0] > stroke[k, 1]:
-            raise ParameterError('limits.stroke_min', p['limits.stroke_min'],
-                                 f'greater than limits.stroke_max for leg {LEG_NAMES[k]} '
-                                 f'({stroke[k, 0]:g} > {stroke[k, 1]:g})')
-        if stroke[k, 0] == stroke[k, 1]:
-            stroke[k] = (-math.inf, math.inf)
+        if stroke[k, 0] >= stroke[k, 1]:
+            raise ParameterError('limits.stroke_min', list(p['limits.stroke_min']),
+                                 f'not below limits.stroke_max for leg {LEG_NAMES[k]} '
+                                 f'({stroke[k, 0]:g} >= {stroke[k, 1]:g})')
     speed = _per_leg(p, 'limits.max_speed')
     force = _per_leg(p, 'limits.max_force')
     speed[speed == 0.0] = math.inf

@@ -4,8 +4,8 @@ clamping, parameter validation and the wording of a violation.
 The documented contract (limits.py, params.py, README):
 
 * ``limits.stroke_min`` / ``limits.stroke_max`` / ``limits.max_speed`` / ``limits.max_force``:
-  one shared value or six per leg A..F; a leg whose stroke_min equals its stroke_max has no
-  stroke limit beyond its cylinder; 0 speed or force means no limit;
+  one shared value or six per leg A..F; 0 means no limit (for a stroke bound: none beyond
+  the cylinder);
   ``limits.min_singular_value``: 0 means no margin. Everything is off by default.
 * A sample's status is ``ok`` or the first limit it breaks, in the order stroke_min,
   stroke_max, max_speed, max_force, min_singular_value, and legs A..F within each; with the
@@ -329,7 +329,7 @@ def test_defaults_have_no_limits_and_everything_is_ok():
 
 
 @pytest.mark.parametrize('overrides', [
-    {'limits.stroke_min': [-0.1]},                 # stroke_max stays 0: [-0.1, 0]
+    {'limits.stroke_min': [-0.1]},                 # stroke_max stays 0: no upper bound
     {'limits.stroke_max': [0.1]},
     {'limits.stroke_min': [0.0, 0.0, 0.0, 0.0, -0.1, 0.0]},
     {'limits.max_speed': [0.3]},
@@ -342,13 +342,19 @@ def test_any_one_limit_makes_has_limits_true(overrides):
     assert lim.has_limits(build_model(overrides))
 
 
-def test_equal_stroke_bounds_mean_no_stroke_limit():
-    """stroke_min == stroke_max (at any value, per leg) disables that leg's stroke limit."""
-    model = build_model({'limits.stroke_min': [0.05], 'limits.stroke_max': [0.05]})
-    assert not lim.has_limits(model)
-    assert np.all(np.isinf(model.stroke_limits))
-    model = build_model({'limits.stroke_min': [-0.1, -0.1, 0.02, -0.1, -0.1, -0.1],
-                         'limits.stroke_max': [0.1, 0.1, 0.02, 0.1, 0.1, 0.1]})
+def test_a_zero_stroke_bound_means_no_bound():
+    """Each stroke bound is disabled by 0 on its own: setting only stroke_min leaves the
+    upper end free (and per leg, a leg with both 0 has no stroke limit)."""
+    model = build_model({'limits.stroke_min': [-0.1]})
+    assert np.all(model.stroke_limits[:, 0] == -0.1)
+    assert np.all(model.stroke_limits[:, 1] == np.inf)
+    lam, v, f, smin = _safe()
+    lam[:] = 0.6    # far out, but no upper bound is set
+    assert _violation(model, lam, v, f, smin) is None
+    model = build_model({'limits.stroke_max': [0.1]})
+    assert np.all(model.stroke_limits[:, 0] == -np.inf)
+    model = build_model({'limits.stroke_min': [-0.1, -0.1, 0.0, -0.1, -0.1, -0.1],
+                         'limits.stroke_max': [0.1, 0.1, 0.0, 0.1, 0.1, 0.1]})
     assert tuple(model.stroke_limits[2]) == (-math.inf, math.inf)
     lam, v, f, smin = _safe()
     lam[2] = -0.3   # far beyond the others' bounds: leg C has none
@@ -356,6 +362,10 @@ def test_equal_stroke_bounds_mean_no_stroke_limit():
     lam[1] = -0.3
     assert _violation(model, lam, v, f, smin) == lim.LimitViolation('stroke_min', 'B', -0.3,
                                                                     -0.1)
+    # equal nonzero bounds leave no room at all: refused
+    with pytest.raises(ParameterError) as err:
+        build_model({'limits.stroke_min': [0.05], 'limits.stroke_max': [0.05]})
+    assert err.value.field == 'limits.stroke_min' and 'leg A' in str(err.value)
 
 
 def test_zero_speed_and_force_mean_no_limit_per_leg():
@@ -450,7 +460,7 @@ def test_stroke_min_above_stroke_max_is_refused_naming_the_leg():
         build_model({'limits.stroke_min': [-0.1, -0.1, -0.1, 0.3, -0.1, -0.1],
                      'limits.stroke_max': [0.2]})
     assert err.value.field == 'limits.stroke_min'
-    assert 'leg D' in str(err.value) and '0.3 > 0.2' in str(err.value), str(err.value)
+    assert 'leg D' in str(err.value) and '0.3 >= 0.2' in str(err.value), str(err.value)
     with pytest.raises(ParameterError) as err:
         build_model({'limits.stroke_min': [-0.1], 'limits.stroke_max': [0.2, 0.2, 0.2, 0.2,
                                                                         0.2, -0.2]})
