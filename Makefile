@@ -2,7 +2,7 @@
 #   make venv    Python 3.12 venv with pinned deps (requirements.txt) + this package (editable)
 #   make build   colcon build -> install/
 #   make test    build, then pytest test/
-#   make demo    simulate the "general" scenario into out/
+#   make demo    simulate "general" into out/, then run it through the node (out/demo.*)
 #   make bench   run bench/bench_*.py
 #   make env     print how to get the ROS environment (source scripts/env.sh)
 #   make clean / distclean
@@ -68,9 +68,12 @@ build: $(STAMP)
 test: build
 	$(VPY) -m pytest test/ -q
 
-demo: $(STAMP)
+# The main job: the library on the paper's example (simulate), then the same pass through the
+# running node over DDS (inverse_dynamics_node + setpoint_publisher as separate processes).
+demo: build
 	mkdir -p out
 	$(VPY) -m hybrid_robot_dynamics simulate --scenario general --csv out/general.csv --plot out/general.png
+	source scripts/env.sh && $(VPY) -m hybrid_robot_dynamics.ros.demo --out out
 
 bench: $(STAMP)
 	@shopt -s nullglob; files=(bench/bench_*.py); \
