@@ -219,18 +219,15 @@ def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, 
     return L, Ld, ux, uy, uz, Wx, Wy, Wz, Tx, Ty, Tz, rho
 
 
-def _sym3_extreme_eigs(ops, a11, a22, a33, a12, a13, a23):
-    """Largest and smallest eigenvalue of a symmetric 3x3 matrix, accurate to round-off.
+def _sym3_closed_form(ops, a11, a22, a33, a12, a13, a23):
+    """Largest and smallest eigenvalue of a symmetric 3x3 matrix in closed form (Smith
+    1961), with the trigonometric argument r and p2 (6 p^2) for :func:`_sym3_refine`.
 
-    The closed form (Smith 1961) is accurate for the eigenvalue that stands apart but loses
-    half the digits of a nearly repeated pair (acos near +-1). So: take the isolated one from
-    the closed form (the largest when the trigonometric argument r >= 0, else the smallest),
-    deflate with its eigenvector (a cross product of two rows of A - lambda I, well
-    conditioned because lambda is isolated) and get the pair from the 2x2 restriction of A to
-    the orthogonal plane. ``ops`` = (sqrt, acos, cos, clip, where, logical and, logical not):
-    math or numpy versions.
+    Accurate to round-off when |r| < :data:`_CLOSED_FORM_R`; nearer +-1 two eigenvalues
+    (nearly) coincide and acos loses up to half the digits of that pair. ``ops`` = (sqrt,
+    acos, cos, clip, where, logical and, logical not): math or numpy versions.
     """
-    sqrt, acos, cos, clip, where, land, lnot = ops
+    sqrt, acos, cos, clip = ops[:4]
     q = (a11 + a22 + a33) / 3.0
     b11 = a11 - q
     b22 = a22 - q
@@ -244,8 +241,16 @@ def _sym3_extreme_eigs(ops, a11, a22, a33, a12, a13, a23):
     phi = acos(clip(r, -1.0, 1.0)) / 3.0
     top = q + 2.0 * p * cos(phi)
     bottom = q + 2.0 * p * cos(phi + 2.0943951023931957)
-    if ops is _FLOAT_OPS and -0.99 < r < 0.99:
-        return top, bottom  # well separated: the closed form loses at most a digit
+    return top, bottom, r, p2
+
+
+def _sym3_refine(ops, a11, a22, a33, a12, a13, a23, top, bottom, r, p2):
+    """Largest and smallest eigenvalue, accurate to round-off also for a (nearly) repeated
+    pair: keep the isolated eigenvalue from the closed form (the largest when r >= 0, else
+    the smallest), deflate with its eigenvector (a cross product of two rows of A - lambda I,
+    well conditioned because lambda is isolated) and take the pair from the 2x2 restriction
+    of A to the orthogonal plane."""
+    sqrt, _, _, _, where, land, lnot = ops
     upper = r >= 0.0
     iso = where(upper, top, bottom)
     # eigenvector of the isolated eigenvalue: the longest cross product of rows of A - iso I
@@ -508,13 +513,35 @@ def _solve3_float(cx, cy, cz, Fx, Fy, Fz):
             (Fx * c01x + Fy * c01y + Fz * c01z) * idet), det
 
 
+_CLOSED_FORM_R = 0.99
+"""|r| below this: the closed form's eigenvalues are accurate (error growth < 1/sqrt(1-r^2))."""
+
+
+def _sym3_extreme_eigs_float(a11, a22, a33, a12, a13, a23):
+    top, bottom, r, p2 = _sym3_closed_form(_FLOAT_OPS, a11, a22, a33, a12, a13, a23)
+    if -_CLOSED_FORM_R < r < _CLOSED_FORM_R:
+        return top, bottom
+    return _sym3_refine(_FLOAT_OPS, a11, a22, a33, a12, a13, a23, top, bottom, r, p2)
+
+
+def _sym3_extreme_eigs_array(a11, a22, a33, a12, a13, a23):
+    top, bottom, r, p2 = _sym3_closed_form(_ARRAY_OPS, a11, a22, a33, a12, a13, a23)
+    near = np.abs(r) >= _CLOSED_FORM_R
+    if near.any():
+        idx = np.nonzero(near)[0]
+        top = top.copy()
+        bottom = bottom.copy()
+        top[idx], bottom[idx] = _sym3_refine(
+            _ARRAY_OPS, *(a[idx] for a in (a11, a22, a33, a12, a13, a23, top, bottom, r, p2)))
+    return top, bottom
+
+
 def _gram_eigs_float(cx, cy, cz, scale):
     """Largest and smallest eigenvalue of scale * (J J^T), J's rows c_k = (cx[k], cy[k], cz[k])."""
     x0, x1, x2 = cx
     y0, y1, y2 = cy
     z0, z1, z2 = cz
-    return _sym3_extreme_eigs(
-        _FLOAT_OPS,
+    return _sym3_extreme_eigs_float(
         scale * (x0 * x0 + y0 * y0 + z0 * z0), scale * (x1 * x1 + y1 * y1 + z1 * z1),
         scale * (x2 * x2 + y2 * y2 + z2 * z2), scale * (x0 * x1 + y0 * y1 + z0 * z1),
         scale * (x0 * x2 + y0 * y2 + z0 * z2), scale * (x1 * x2 + y1 * y2 + z1 * z2))
@@ -769,8 +796,8 @@ def _solve3_array(cx, cy, cz, Fx, Fy, Fz):
 def _gram_eigs_array(cx, cy, cz, scale):
     def dot(i, j):
         return scale * (cx[i] * cx[j] + cy[i] * cy[j] + cz[i] * cz[j])
-    return _sym3_extreme_eigs(_ARRAY_OPS, dot(0, 0), dot(1, 1),
-                              dot(2, 2), dot(0, 1), dot(0, 2), dot(1, 2))
+    return _sym3_extreme_eigs_array(dot(0, 0), dot(1, 1), dot(2, 2), dot(0, 1), dot(0, 2),
+                                    dot(1, 2))
 
 
 def static_forces(model: RobotModel, position, quaternion) -> np.ndarray:
