@@ -323,6 +323,66 @@ _FLOAT_OPS = (math.sqrt, math.acos, math.cos, _fclip, _fwhere, lambda a, b: a an
 _ARRAY_OPS = (np.sqrt, np.arccos, np.cos, np.clip, np.where, np.logical_and, np.logical_not)
 
 
+def _quaternion_matrix(qx, qy, qz, qw):
+    """R_base_upper (9 components, row-major) of a unit quaternion (x, y, z, w)."""
+    return (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw),
+            2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
+            2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy))
+
+
+def _upper_leg_motion(Q, px, py, wx, wy, wz, ex, ey, ez):
+    """q = S4 - H = Q (px, py, 0), d_dot = omega x q, d_ddot = eps x q + omega x (omega x q)."""
+    Q00, Q01, _, Q10, Q11, _, Q20, Q21, _ = Q
+    qjx = Q00 * px + Q01 * py
+    qjy = Q10 * px + Q11 * py
+    qjz = Q20 * px + Q21 * py
+    vx = wy * qjz - wz * qjy
+    vy = wz * qjx - wx * qjz
+    vz = wx * qjy - wy * qjx
+    return (qjx, qjy, qjz, vx, vy, vz, ey * qjz - ez * qjy + wy * vz - wz * vy,
+            ez * qjx - ex * qjz + wz * vx - wx * vz, ex * qjy - ey * qjx + wx * vy - wy * vx)
+
+
+def _platform_moment(Q, J, wx, wy, wz, ex, ey, ez):
+    """Q (Jp eps_p + omega_p x Jp omega_p) with eps_p = Q^T eps, omega_p = Q^T omega: the
+    upper platform's inertia moment about H, base frame (full Euler equation)."""
+    Q00, Q01, Q02, Q10, Q11, Q12, Q20, Q21, Q22 = Q
+    J1, J2, J3 = J
+    op1 = Q00 * wx + Q10 * wy + Q20 * wz
+    op2 = Q01 * wx + Q11 * wy + Q21 * wz
+    op3 = Q02 * wx + Q12 * wy + Q22 * wz
+    m1 = J1 * (Q00 * ex + Q10 * ey + Q20 * ez) + (J3 - J2) * op2 * op3
+    m2 = J2 * (Q01 * ex + Q11 * ey + Q21 * ez) + (J1 - J3) * op3 * op1
+    m3 = J3 * (Q02 * ex + Q12 * ey + Q22 * ez) + (J2 - J1) * op1 * op2
+    return (Q00 * m1 + Q01 * m2 + Q02 * m3, Q10 * m1 + Q11 * m2 + Q12 * m3,
+            Q20 * m1 + Q21 * m2 + Q22 * m3)
+
+
+def _solve3(cx, cy, cz, Fx, Fy, Fz):
+    """Cramer solve of sum_k f_k c_k = F for three columns c_k = (cx[k], cy[k], cz[k]) (floats,
+    or rows of (3, n) arrays). Call only for a non-singular system (checked before)."""
+    c12x = cy[1] * cz[2] - cz[1] * cy[2]
+    c12y = cz[1] * cx[2] - cx[1] * cz[2]
+    c12z = cx[1] * cy[2] - cy[1] * cx[2]
+    c20x = cy[2] * cz[0] - cz[2] * cy[0]
+    c20y = cz[2] * cx[0] - cx[2] * cz[0]
+    c20z = cx[2] * cy[0] - cy[2] * cx[0]
+    c01x = cy[0] * cz[1] - cz[0] * cy[1]
+    c01y = cz[0] * cx[1] - cx[0] * cz[1]
+    c01z = cx[0] * cy[1] - cy[0] * cx[1]
+    idet = 1.0 / (cx[0] * c12x + cy[0] * c12y + cz[0] * c12z)
+    return ((Fx * c12x + Fy * c12y + Fz * c12z) * idet,
+            (Fx * c20x + Fy * c20y + Fz * c20z) * idet,
+            (Fx * c01x + Fy * c01y + Fz * c01z) * idet)
+
+
+def _gram(cx, cy, cz, scale):
+    """The six distinct entries of scale * J J^T, J's rows c_k = (cx[k], cy[k], cz[k])."""
+    def dot(i, j):
+        return scale * (cx[i] * cx[j] + cy[i] * cy[j] + cz[i] * cz[j])
+    return dot(0, 0), dot(1, 1), dot(2, 2), dot(0, 1), dot(0, 2), dot(1, 2)
+
+
 # ---------------------------------------------------------------------------------------------
 # One sample (the node's path): Python floats only.
 
@@ -361,15 +421,7 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     qy /= qn
     qz /= qn
     qw /= qn
-    Q00 = 1 - 2 * (qy * qy + qz * qz)
-    Q01 = 2 * (qx * qy - qz * qw)
-    Q02 = 2 * (qx * qz + qy * qw)
-    Q10 = 2 * (qx * qy + qz * qw)
-    Q11 = 1 - 2 * (qx * qx + qz * qz)
-    Q12 = 2 * (qy * qz - qx * qw)
-    Q20 = 2 * (qx * qz - qy * qw)
-    Q21 = 2 * (qy * qz + qx * qw)
-    Q22 = 1 - 2 * (qx * qx + qy * qy)
+    Q = _quaternion_matrix(qx, qy, qz, qw)
 
     k = _leg_constants(model)
     sqrt = math.sqrt
@@ -409,16 +461,8 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
             r = _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vGx, vGy, vGz, aGx, aGy, aGz,
                            0.0, 0.0, 0.0)
         else:
-            qjx = Q00 * px + Q01 * py
-            qjy = Q10 * px + Q11 * py
-            qjz = Q20 * px + Q21 * py
-            # d_dot = omega x q, d_ddot = eps x q + omega x (omega x q)
-            vx = wy * qjz - wz * qjy
-            vy = wz * qjx - wx * qjz
-            vz = wx * qjy - wy * qjx
-            ddx = ey * qjz - ez * qjy + wy * vz - wz * vy
-            ddy = ez * qjx - ex * qjz + wz * vx - wx * vz
-            ddz = ex * qjy - ey * qjx + wx * vy - wy * vx
+            qjx, qjy, qjz, vx, vy, vz, ddx, ddy, ddz = _upper_leg_motion(
+                Q, px, py, wx, wy, wz, ex, ey, ez)
             r = _leg_loads(sqrt, k, kx, ky, kz, qjx - bx0, qjy - by0, h + qjz, vx, vy, vz,
                            ddx, ddy, ddz, aGx, aGy, aGz)
         L, Ld, u_x, u_y, u_z, Wx, Wy, Wz, Tx, Ty, Tz, rho = r
@@ -451,31 +495,21 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
             ax_[j] = qjy * u_z - qjz * u_y
             ay_[j] = qjz * u_x - qjx * u_z
             az_[j] = qjx * u_y - qjy * u_x
-    # upper platform: Q (Jp eps_p + omega_p x Jp omega_p), eps_p = Q^T eps, omega_p = Q^T omega
-    J1, J2, J3 = model.platform_inertia
-    op1 = Q00 * wx + Q10 * wy + Q20 * wz
-    op2 = Q01 * wx + Q11 * wy + Q21 * wz
-    op3 = Q02 * wx + Q12 * wy + Q22 * wz
-    ep1 = Q00 * ex + Q10 * ey + Q20 * ez
-    ep2 = Q01 * ex + Q11 * ey + Q21 * ez
-    ep3 = Q02 * ex + Q12 * ey + Q22 * ez
-    m1_ = J1 * ep1 + (J3 - J2) * op2 * op3
-    m2_ = J2 * ep2 + (J1 - J3) * op3 * op1
-    m3_ = J3 * ep3 + (J2 - J1) * op1 * op2
-    MHx += Q00 * m1_ + Q01 * m2_ + Q02 * m3_
-    MHy += Q10 * m1_ + Q11 * m2_ + Q12 * m3_
-    MHz += Q20 * m1_ + Q21 * m2_ + Q22 * m3_
+    Mx, My, Mz = _platform_moment(Q, model.platform_inertia, wx, wy, wz, ex, ey, ez)
+    MHx += Mx
+    MHy += My
+    MHz += Mz
 
-    fl, sl = _solve3_float(ux, uy, uz, FGx, FGy, FGz)
-    fu, su = _solve3_float(ax_, ay_, az_, MHx, MHy, MHz)
-    # conditioning of the normalised blocks
-    emax_l, emin_l = _gram_eigs_float(ux, uy, uz, 1.0)
-    emax_u, emin_u = _gram_eigs_float(ax_, ay_, az_, 1.0 / (model.r * model.r))
+    # conditioning of the normalised blocks; a singular pose is refused before solving
+    emax_l, emin_l = _sym3_extreme_eigs_float(*_gram(ux, uy, uz, 1.0))
+    emax_u, emin_u = _sym3_extreme_eigs_float(*_gram(ax_, ay_, az_, 1.0 / (model.r * model.r)))
     emax = emax_l if emax_l > emax_u else emax_u
     emin = emin_l if emin_l < emin_u else emin_u
     smin = math.sqrt(emin) if emin > 0.0 else 0.0
     if smin < MIN_SINGULAR_VALUE:
         _raise_singular(emin_l <= emin_u, smin, 0)
+    fl = _solve3(ux, uy, uz, FGx, FGy, FGz)
+    fu = _solve3(ax_, ay_, az_, MHx, MHy, MHz)
     f0, f1, f2 = fl
     f3, f4, f5 = fu
     v0, v1, v2, v3, v4, v5 = vel
@@ -492,25 +526,6 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
         _raise_overflow(0)
     return SampleResult(tuple(lam), tuple(vel), (f0, f1, f2, f3, f4, f5), power, smin, cond,
                         tau)
-
-
-def _solve3_float(cx, cy, cz, Fx, Fy, Fz):
-    """Solve sum_k f_k c_k = F for three column vectors c_k = (cx[k], cy[k], cz[k])."""
-    # cross products of pairs of columns
-    c12x = cy[1] * cz[2] - cz[1] * cy[2]
-    c12y = cz[1] * cx[2] - cx[1] * cz[2]
-    c12z = cx[1] * cy[2] - cy[1] * cx[2]
-    det = cx[0] * c12x + cy[0] * c12y + cz[0] * c12z
-    idet = 1.0 / det if det != 0.0 else math.inf
-    c20x = cy[2] * cz[0] - cz[2] * cy[0]
-    c20y = cz[2] * cx[0] - cx[2] * cz[0]
-    c20z = cx[2] * cy[0] - cy[2] * cx[0]
-    c01x = cy[0] * cz[1] - cz[0] * cy[1]
-    c01y = cz[0] * cx[1] - cx[0] * cz[1]
-    c01z = cx[0] * cy[1] - cy[0] * cx[1]
-    return ((Fx * c12x + Fy * c12y + Fz * c12z) * idet,
-            (Fx * c20x + Fy * c20y + Fz * c20z) * idet,
-            (Fx * c01x + Fy * c01y + Fz * c01z) * idet), det
 
 
 _CLOSED_FORM_R = 0.99
@@ -534,17 +549,6 @@ def _sym3_extreme_eigs_array(a11, a22, a33, a12, a13, a23):
         top[idx], bottom[idx] = _sym3_refine(
             _ARRAY_OPS, *(a[idx] for a in (a11, a22, a33, a12, a13, a23, top, bottom, r, p2)))
     return top, bottom
-
-
-def _gram_eigs_float(cx, cy, cz, scale):
-    """Largest and smallest eigenvalue of scale * (J J^T), J's rows c_k = (cx[k], cy[k], cz[k])."""
-    x0, x1, x2 = cx
-    y0, y1, y2 = cy
-    z0, z1, z2 = cz
-    return _sym3_extreme_eigs_float(
-        scale * (x0 * x0 + y0 * y0 + z0 * z0), scale * (x1 * x1 + y1 * y1 + z1 * z1),
-        scale * (x2 * x2 + y2 * y2 + z2 * z2), scale * (x0 * x1 + y0 * y1 + z0 * z1),
-        scale * (x0 * x2 + y0 * y2 + z0 * z2), scale * (x1 * x2 + y1 * y2 + z1 * z2))
 
 
 def _raise_overflow(sample: int):
@@ -671,28 +675,11 @@ def _batch_chunk(model, k, arrays, out, offset):
                        Gy + (p[:3, 1] - b[:3, 1])[:, col], np.broadcast_to(Gz, (3, Gz.size)),
                        vGx, vGy, vGz, aGx, aGy, aGz, 0.0, 0.0, 0.0)
     # upper legs: q_j = Q p_j (3, n)
-    qx, qy, qz, qw = q
-    Q00 = 1 - 2 * (qy * qy + qz * qz)
-    Q01 = 2 * (qx * qy - qz * qw)
-    Q02 = 2 * (qx * qz + qy * qw)
-    Q10 = 2 * (qx * qy + qz * qw)
-    Q11 = 1 - 2 * (qx * qx + qz * qz)
-    Q12 = 2 * (qy * qz - qx * qw)
-    Q20 = 2 * (qx * qz - qy * qw)
-    Q21 = 2 * (qy * qz + qx * qw)
-    Q22 = 1 - 2 * (qx * qx + qy * qy)
-    px, py = p[3:, 0][:, col], p[3:, 1][:, col]
-    qjx = Q00 * px + Q01 * py
-    qjy = Q10 * px + Q11 * py
-    qjz = Q20 * px + Q21 * py
+    Q = _quaternion_matrix(*q)
     wx, wy, wz = w
     ex, ey, ez = e
-    vx = wy * qjz - wz * qjy
-    vy = wz * qjx - wx * qjz
-    vz = wx * qjy - wy * qjx
-    ddx = ey * qjz - ez * qjy + wy * vz - wz * vy
-    ddy = ez * qjx - ex * qjz + wz * vx - wx * vz
-    ddz = ex * qjy - ey * qjx + wx * vy - wy * vx
+    qjx, qjy, qjz, vx, vy, vz, ddx, ddy, ddz = _upper_leg_motion(
+        Q, p[3:, 0][:, col], p[3:, 1][:, col], wx, wy, wz, ex, ey, ez)
     upper = _leg_loads(sqrt, k, kax[3:], kay[3:], kaz[3:], qjx - b[3:, 0][:, col],
                        qjy - b[3:, 1][:, col],
                        model.h + qjz, vx, vy, vz, ddx, ddy, ddz, aGx, aGy, aGz)
@@ -710,34 +697,29 @@ def _batch_chunk(model, k, arrays, out, offset):
     FGx = mp * (aGx - gx) + _sum3(Wxl) + _sum3(Txu)
     FGy = mp * (aGy - gy) + _sum3(Wyl) + _sum3(Tyu)
     FGz = mp * (aGz - gz) + _sum3(Wzl) + _sum3(Tzu)
-    J1, J2, J3 = model.platform_inertia
-    op1 = Q00 * wx + Q10 * wy + Q20 * wz
-    op2 = Q01 * wx + Q11 * wy + Q21 * wz
-    op3 = Q02 * wx + Q12 * wy + Q22 * wz
-    ep1 = Q00 * ex + Q10 * ey + Q20 * ez
-    ep2 = Q01 * ex + Q11 * ey + Q21 * ez
-    ep3 = Q02 * ex + Q12 * ey + Q22 * ez
-    m1_ = J1 * ep1 + (J3 - J2) * op2 * op3
-    m2_ = J2 * ep2 + (J1 - J3) * op3 * op1
-    m3_ = J3 * ep3 + (J2 - J1) * op1 * op2
-    MHx = Q00 * m1_ + Q01 * m2_ + Q02 * m3_ + _sum3(qjy * Wzu - qjz * Wyu)
-    MHy = Q10 * m1_ + Q11 * m2_ + Q12 * m3_ + _sum3(qjz * Wxu - qjx * Wzu)
-    MHz = Q20 * m1_ + Q21 * m2_ + Q22 * m3_ + _sum3(qjx * Wyu - qjy * Wxu)
+    Mx, My, Mz = _platform_moment(Q, model.platform_inertia, wx, wy, wz, ex, ey, ez)
+    MHx = Mx + _sum3(qjy * Wzu - qjz * Wyu)
+    MHy = My + _sum3(qjz * Wxu - qjx * Wzu)
+    MHz = Mz + _sum3(qjx * Wyu - qjy * Wxu)
     # columns of the rotation block: a_j = q_j x u_j
     axu = qjy * uzu - qjz * uyu
     ayu = qjz * uxu - qjx * uzu
     azu = qjx * uyu - qjy * uxu
-    force[:, :3] = _solve3_array(uxl, uyl, uzl, FGx, FGy, FGz).T
-    force[:, 3:] = _solve3_array(axu, ayu, azu, MHx, MHy, MHz).T
-    np.multiply(force, vel, out=power)
-    emax_l, emin_l = _gram_eigs_array(uxl, uyl, uzl, 1.0)
-    emax_u, emin_u = _gram_eigs_array(axu, ayu, azu, 1.0 / (model.r * model.r))
+    # conditioning of the normalised blocks; a singular pose is refused before solving
+    emax_l, emin_l = _sym3_extreme_eigs_array(*_gram(uxl, uyl, uzl, 1.0))
+    emax_u, emin_u = _sym3_extreme_eigs_array(*_gram(axu, ayu, azu,
+                                                     1.0 / (model.r * model.r)))
     emin = np.minimum(emin_l, emin_u)
     smin = np.sqrt(np.maximum(emin, 0.0))
     bad = smin < MIN_SINGULAR_VALUE
     if bad.any():
         i = int(np.argmax(bad))
         _raise_singular(bool(emin_l[i] <= emin_u[i]), float(smin[i]), offset + i)
+    for col0, f in ((0, _solve3(uxl, uyl, uzl, FGx, FGy, FGz)),
+                    (3, _solve3(axu, ayu, azu, MHx, MHy, MHz))):
+        for j in range(3):
+            force[:, col0 + j] = f[j]
+    np.multiply(force, vel, out=power)
     smin_out[:] = smin
     cond_out[:] = np.sqrt(np.maximum(emax_l, emax_u)) / smin
     if model.lower_yaw_free:
@@ -771,33 +753,6 @@ def _check_workspace(model, lam, rho, offset):
     if bad.any():
         i, leg = np.unravel_index(int(np.argmax(bad)), bad.shape)
         _raise_vertical(int(leg), float(rho[i, leg]), offset + int(i))
-
-
-def _solve3_array(cx, cy, cz, Fx, Fy, Fz):
-    """Batch Cramer solve of sum_k f_k c_k = F; c components (3, n), F components (n,);
-    returns (3, n)."""
-    c12x = cy[1] * cz[2] - cz[1] * cy[2]
-    c12y = cz[1] * cx[2] - cx[1] * cz[2]
-    c12z = cx[1] * cy[2] - cy[1] * cx[2]
-    c20x = cy[2] * cz[0] - cz[2] * cy[0]
-    c20y = cz[2] * cx[0] - cx[2] * cz[0]
-    c20z = cx[2] * cy[0] - cy[2] * cx[0]
-    c01x = cy[0] * cz[1] - cz[0] * cy[1]
-    c01y = cz[0] * cx[1] - cx[0] * cz[1]
-    c01z = cx[0] * cy[1] - cy[0] * cx[1]
-    det = cx[0] * c12x + cy[0] * c12y + cz[0] * c12z
-    with np.errstate(divide='ignore', invalid='ignore'):
-        idet = 1.0 / det
-    return np.stack([(Fx * c12x + Fy * c12y + Fz * c12z) * idet,
-                     (Fx * c20x + Fy * c20y + Fz * c20z) * idet,
-                     (Fx * c01x + Fy * c01y + Fz * c01z) * idet])
-
-
-def _gram_eigs_array(cx, cy, cz, scale):
-    def dot(i, j):
-        return scale * (cx[i] * cx[j] + cy[i] * cy[j] + cz[i] * cz[j])
-    return _sym3_extreme_eigs_array(dot(0, 0), dot(1, 1), dot(2, 2), dot(0, 1), dot(0, 2),
-                                    dot(1, 2))
 
 
 def static_forces(model: RobotModel, position, quaternion) -> np.ndarray:
