@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
@@ -287,11 +288,13 @@ class Link:
         self.subs = [side.subscribe(Float64MultiArray, 'actuator_forces'),
                      side.subscribe(Float64MultiArray, 'actuator_powers'),
                      side.subscribe(JointState, 'actuator_states'),
+                     side.subscribe(WrenchStamped, 'lock_torque'),
                      side.subscribe(JointTrajectory, 'actuator_trajectory'),
                      side.subscribe(DiagnosticArray, '/diagnostics')]
         self.seq = 0
         self.rejections = 0
         self.model = MODEL  # the model the node is expected to use
+        self.lock = None  # the lock_torque message of the last exchange
 
     def wait_matched(self):
         wait_until(lambda: self.pub.get_subscription_count() >= 1
@@ -321,7 +324,8 @@ class Link:
         """Wait until every output topic has the same number of messages (one per setpoint)."""
         wait_until(lambda: self.side.count('actuator_forces')
                       == self.side.count('actuator_powers')
-                      == self.side.count('actuator_states') > 0,
+                      == self.side.count('actuator_states')
+                      == self.side.count('lock_torque') > 0,
                       WAIT_S, 'output counts to agree')
 
     def stamp(self):
@@ -344,11 +348,13 @@ class Link:
         self.pub.publish(msg)
 
     def exchange(self, msg):
-        """Publish a setpoint that must be accepted; return (forces, powers, states) for it."""
+        """Publish a setpoint that must be accepted; return (forces, powers, states) for it
+        (its lock_torque message is left in ``self.lock``)."""
         start = self.side.count('actuator_states')
         f0 = self.side.count('actuator_forces')
         p0 = self.side.count('actuator_powers')
-        assert f0 == start == p0, 'output topics out of step before the exchange'
+        l0 = self.side.count('lock_torque')
+        assert f0 == start == p0 == l0, 'output topics out of step before the exchange'
         self.publish(msg)
         st = self.side.wait_message(
             'actuator_states', lambda m: m.header.stamp == msg.header.stamp, start, WAIT_S,
@@ -358,6 +364,8 @@ class Link:
             f'an earlier setpoint produced output: first state stamp {states[0].header.stamp}'
         forces = self.side.wait_count('actuator_forces', start + 1, WAIT_S)[start]
         powers = self.side.wait_count('actuator_powers', start + 1, WAIT_S)[start]
+        self.lock = self.side.wait_count('lock_torque', start + 1, WAIT_S)[start]
+        assert self.lock.header.stamp == msg.header.stamp, 'lock_torque of another setpoint'
         return forces, powers, st
 
     def reject(self, msg, field):

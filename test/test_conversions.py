@@ -211,3 +211,30 @@ def test_integers_to_doubles():
     assert out[1].type_ == Parameter.Type.DOUBLE_ARRAY and list(out[1].value) == [0.0, 0.0,
                                                                                   -10.0]
     assert out[2:] == given[2:]
+
+
+def test_lock_torque_message_and_clamped_results():
+    from geometry_msgs.msg import WrenchStamped
+
+    from hybrid_robot_dynamics.limits import check_limits_one, clamp_forces
+    res = inverse_dynamics_one(MODEL, *SAMPLE)
+    msg = conv.fill_lock_torque(WrenchStamped(), Time(sec=3, nanosec=4), 'base_link',
+                                res.lock_torque)
+    assert msg.wrench.torque.z == res.lock_torque and msg.header.frame_id == 'base_link'
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 4)
+    model = MODEL.with_overrides({'limits.max_force': [50.0]})
+    v = check_limits_one(model, res)
+    err = conv.LimitError(v, sample=2)
+    assert (err.field, err.leg, err.value, err.reason, err.sample) == (
+        'limits.max_force', v.leg, v.value, v.describe(), 2)
+    c = conv.clamped_result(res, clamp_forces(model, res.force))
+    assert max(abs(f) for f in c.force) == 50.0
+    assert all(type(f) is float for f in c.force)
+    assert c.power == tuple(f * vel for f, vel in zip(c.force, res.velocity))
+    assert c.displacement == res.displacement and c.lock_torque == res.lock_torque
+    batch = inverse_dynamics(MODEL, STATE)
+    cb = conv.clamped_batch(batch, clamp_forces(model, batch.force))
+    assert np.abs(cb.force).max() == 50.0
+    assert np.array_equal(cb.power, cb.force * batch.velocity)
+    with pytest.raises(conv.OutputError, match='lock_torque'):
+        conv.check_result(res._replace(lock_torque=math.nan))

@@ -74,6 +74,12 @@ def test_hold_static_publishes_gravity_forces_at_last_pose(link):
     powers = link.side.wait_count('actuator_powers', n0 + 10, 5.0)
     for m in powers[n0:n0 + 10]:
         close(m.data, [0.0] * 6, what='hold_static powers')
+    static_lock = inverse_dynamics_one(MODEL, G, ZERO, ZERO, q, ZERO, ZERO).lock_torque
+    assert abs(static_lock) > 1.0  # tau_lock is not zero at rest
+    locks = link.side.wait_count('lock_torque', n0 + 10, 5.0)
+    for m in locks[n0:n0 + 10]:
+        close([m.wrench.torque.z], [static_lock], what='hold_static tau_lock')
+        assert m.header.frame_id == 'base_link'
     times = [t for t, _ in link.side.inbox['actuator_forces'][n0:n0 + 10]]
     period = (times[-1] - times[0]) / 9
     assert 0.005 < period < 0.2, f'hold period {period:.4f} s is not near the input rate'

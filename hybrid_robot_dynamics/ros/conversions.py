@@ -23,12 +23,13 @@ Outputs: six values in the actuator order A..F (:data:`ACTUATOR_NAMES`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from geometry_msgs.msg import Transform, Twist
+from geometry_msgs.msg import Transform, Twist, WrenchStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import (JointTrajectory, JointTrajectoryPoint,
                                  MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint)
@@ -62,6 +63,18 @@ _ISFINITE = math.isfinite
 
 class OutputError(HybridRobotError):
     """A computed output is not six finite values; the node publishes nothing."""
+
+
+class LimitError(HybridRobotError):
+    """A sample breaks an actuator limit or the singularity margin (``limits.*``) and
+    ``limits.on_violation`` is ``reject``: ``field`` is ``limits.<name>``, ``value`` the
+    offending value, ``reason`` the violation's ``describe()`` text, ``leg`` the leg ('A'..'F',
+    None for the singularity margin)."""
+
+    def __init__(self, violation, sample: int | None = None):
+        super().__init__(f'limits.{violation.limit}', violation.value, violation.describe(),
+                         sample=sample, leg=violation.leg or None)
+        self.violation = violation
 
 
 Sample = tuple  # (position, velocity, acceleration, quaternion, angular_velocity, angular_acc.)
@@ -307,6 +320,9 @@ def check_result(result: SampleResult) -> None:
     check_six_finite(result.power, 'actuator_powers')
     check_six_finite(result.displacement, 'actuator_states.position')
     check_six_finite(result.velocity, 'actuator_states.velocity')
+    if not _ISFINITE(result.lock_torque):
+        raise OutputError('lock_torque', result.lock_torque, 'output is not finite; not '
+                          'published')
 
 
 def check_batch(result: DynamicsResult) -> None:
@@ -316,6 +332,33 @@ def check_batch(result: DynamicsResult) -> None:
         if a.ndim != 2 or a.shape[1] != 6 or not np.isfinite(a).all():
             raise OutputError(f'actuator_trajectory.{name}', a.shape,
                               'output is not (N, 6) finite values; not published')
+    if not np.isfinite(result.lock_torque).all():
+        raise OutputError('lock_torque', result.lock_torque.shape,
+                          'output is not finite; not published')
+
+
+def clamped_result(result: SampleResult, force) -> SampleResult:
+    """``result`` with the forces ``force`` (e.g. clamped to ``limits.max_force``) and the
+    powers ``force * velocity`` that go with them; everything else unchanged."""
+    force = tuple(float(f) for f in force)
+    return result._replace(force=force, power=tuple(
+        f * v for f, v in zip(force, result.velocity)))
+
+
+def clamped_batch(result: DynamicsResult, force: np.ndarray) -> DynamicsResult:
+    """Batch version of :func:`clamped_result`."""
+    return dataclasses.replace(result, force=force, power=force * result.velocity)
+
+
+def fill_lock_torque(msg: WrenchStamped, stamp, frame_id: str,
+                     lock_torque: float) -> WrenchStamped:
+    """Fill (in place) the ``lock_torque`` message: ``wrench.torque.z`` = tau_lock (N m, the
+    moment about +z the translation lock exerts on the lower platform), every other
+    component 0, ``header.stamp`` = ``stamp``, ``header.frame_id`` = ``frame_id``."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.wrench.torque.z = lock_torque
+    return msg
 
 
 def fill_joint_state(msg: JointState, stamp, frame_id: str, result: SampleResult) -> JointState:

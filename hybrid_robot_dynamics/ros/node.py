@@ -9,11 +9,21 @@ Topics (relative names, so namespaces and remapping work):
   (``std_msgs/Float64MultiArray``, six values A..F, N -- the layout a
   ``JointGroupEffortController`` takes on ``commands``), ``actuator_powers`` (W) and
   ``actuator_states`` (``sensor_msgs/JointState``, names actuator_A..F, position lambda m,
-  velocity v m/s, effort f N, ``header.stamp`` = the setpoint's stamp); for a setpoint with
-  several points also ``actuator_trajectory`` (``trajectory_msgs/JointTrajectory``, computed
-  in one batch). All outputs reliable, keep last 10.
+  velocity v m/s, effort f N, ``header.stamp`` = the setpoint's stamp), ``lock_torque``
+  (``geometry_msgs/WrenchStamped``: ``wrench.torque.z`` = tau_lock N m, the moment about +z
+  the translation lock exerts on the lower platform, frame ``base_frame``, stamp = the
+  setpoint's); for a setpoint with several points also ``actuator_trajectory``
+  (``trajectory_msgs/JointTrajectory``, computed in one batch). All outputs reliable, keep
+  last 10.
 * ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) at 1 Hz and promptly (at most every
   20 ms) on a change of level or a new rejection.
+
+Limits (``limits.*``, :mod:`..limits`): every computed sample is checked (a multi-point
+setpoint: every point, on the batch). ``limits.on_violation: reject`` gives a sample beyond a
+limit no output at all and an ERROR naming the limit (field ``limits.<name>``, leg, value,
+bound); ``clamp`` publishes the forces clamped to ``limits.max_force`` (powers = clamped f * v,
+``actuator_states`` effort = clamped f) and marks WARN with the violation. Diagnostics always
+carry the J_lambda margin, ``limits.min_singular_value``, the last limit state and tau_lock.
 
 A bad setpoint (see :mod:`.conversions`; the library adds workspace and singularity checks)
 gets no output at all -- not even for its valid points -- a throttled log line and a
@@ -22,7 +32,8 @@ values is treated the same way. The node never judges a setpoint by the age of i
 
 Timeout: when no valid setpoint has arrived for ``input_timeout_s`` the level goes to WARN;
 ``on_timeout: stop`` publishes nothing, ``hold_static`` publishes the static (gravity) forces
-at the last valid pose at the last input rate until a valid setpoint arrives.
+at the last valid pose (and their tau_lock) at the last input rate until a valid setpoint
+arrives; the limits apply to them too (reject: nothing is held, ERROR).
 
 Parameters: the library's declaration table (MODEL_PARAMETERS + NODE_PARAMETERS), declared
 once with descriptors (:mod:`.parameters`). A change validates the whole new model and swaps
@@ -38,8 +49,10 @@ import math
 import sys
 import time
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -50,11 +63,12 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from ..dynamics import inverse_dynamics, inverse_dynamics_one
 from ..errors import HybridRobotError
+from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
 from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
-from .conversions import (OutputError, check_batch, check_result, fill_joint_state,
-                          actuator_trajectory, message_error, setpoint_sample,
-                          setpoint_state)
+from .conversions import (LimitError, OutputError, actuator_trajectory, check_batch,
+                          check_result, clamped_batch, clamped_result, fill_joint_state,
+                          fill_lock_torque, message_error, setpoint_sample, setpoint_state)
 from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
 
 NODE_NAME = 'inverse_dynamics'
@@ -89,6 +103,7 @@ class InverseDynamicsNode(Node):
         self._base_frame = coerce('base_frame', values['base_frame'])
         self._timeout_s = coerce('input_timeout_s', values['input_timeout_s'])
         self._on_timeout = coerce('on_timeout', values['on_timeout'])
+        self._on_violation = coerce('limits.on_violation', values['limits.on_violation'])
         known = set(self._specs) | {'use_sim_time'}
         for name in sorted(set(getattr(self, '_parameter_overrides', {})) - known):
             self.get_logger().warning(f'unknown parameter {name!r} in the overrides: ignored')
@@ -110,6 +125,12 @@ class InverseDynamicsNode(Node):
         self._mode = 'none yet'
         self._condition = math.nan
         self._min_singular = math.nan
+        self._lock_torque = math.nan
+        self._limits_model = None  # the model self._limits_on was computed for
+        self._limits_on = False
+        self._violation = None  # LimitViolation of the last computed sample, or None
+        self._limit_checked = False
+        self._clamped = 0
         self._timed_out = False
         self._hold_timer = None
         self._hold_error: str | None = None
@@ -130,16 +151,19 @@ class InverseDynamicsNode(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._forces_msg = Float64MultiArray()
         self._powers_msg = Float64MultiArray()
+        self._pub_lock = self.create_publisher(WrenchStamped, 'lock_torque', OUTPUT_QOS)
         self._states_msg = JointState()
+        self._lock_msg = WrenchStamped()
         self._sub = self.create_subscription(MultiDOFJointTrajectory, 'setpoint',
                                              self._on_setpoint, OUTPUT_QOS)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer)
         self._watchdog = None
         self._start_watchdog()
         self.get_logger().info(
-            f'ready: setpoint -> actuator_forces, actuator_powers, actuator_states '
-            f'(base_frame {self._base_frame!r}, input_timeout_s {self._timeout_s:g}, '
-            f'on_timeout {self._on_timeout!r}, inertia.reference '
+            f'ready: setpoint -> actuator_forces, actuator_powers, actuator_states, '
+            f'lock_torque (base_frame {self._base_frame!r}, input_timeout_s '
+            f'{self._timeout_s:g}, on_timeout {self._on_timeout!r}, limits.on_violation '
+            f'{self._on_violation!r}, inertia.reference '
             f'{self._model.parameters["inertia.reference"]!r})')
 
     # -- the hot path -------------------------------------------------------------------------
@@ -157,21 +181,40 @@ class InverseDynamicsNode(Node):
             except HybridRobotError as err:
                 raise message_error(err, lo, up) from err
             check_result(res)
+            violation = None
+            if self._limited(model):
+                violation = check_limits_one(model, res)
+                if violation is not None:
+                    if self._on_violation == 'reject':
+                        raise LimitError(violation)
+                    res = clamped_result(res, clamp_forces(model, res.force))
         except HybridRobotError as err:
             self._reject(err)
             return
         except Exception as err:  # noqa: BLE001 - never die in a callback
             self._reject(OutputError('setpoint', None, f'internal error: {err!r}'))
             return
+        self._publish(msg.header.stamp, res)
+        self._accepted(msg, sample, mode, res, violation)
+
+    def _publish(self, stamp, res) -> None:
+        """The per-sample outputs, ``actuator_forces`` first, reusing the message objects."""
         fm = self._forces_msg
         fm.data = res.force
         self._pub_forces.publish(fm)
         pm = self._powers_msg
         pm.data = res.power
         self._pub_powers.publish(pm)
-        self._pub_states.publish(fill_joint_state(self._states_msg, msg.header.stamp,
-                                                  self._base_frame, res))
-        self._accepted(msg, sample, mode, res)
+        base = self._base_frame
+        self._pub_states.publish(fill_joint_state(self._states_msg, stamp, base, res))
+        self._pub_lock.publish(fill_lock_torque(self._lock_msg, stamp, base, res.lock_torque))
+
+    def _limited(self, model) -> bool:
+        """Whether ``model`` has any limit enabled (cached per model object)."""
+        if model is not self._limits_model:
+            self._limits_on = has_limits(model)
+            self._limits_model = model
+        return self._limits_on
 
     def _on_trajectory(self, msg, model) -> None:
         """Several points: validate all, compute points[0] on the single-sample path and the
@@ -185,20 +228,24 @@ class InverseDynamicsNode(Node):
             raise message_error(err, lo, up) from err
         check_result(res)
         check_batch(batch)
-        fm = self._forces_msg
-        fm.data = res.force
-        self._pub_forces.publish(fm)
-        pm = self._powers_msg
-        pm.data = res.power
-        self._pub_powers.publish(pm)
-        self._pub_states.publish(fill_joint_state(self._states_msg, msg.header.stamp,
-                                                  self._base_frame, res))
+        violation = None
+        if self._limited(model):
+            status = check_limits(model, batch)
+            bad = ~status.ok
+            if bad.any():
+                i = int(np.argmax(bad))
+                violation = status.violation(i)
+                if self._on_violation == 'reject':
+                    raise LimitError(violation, sample=i)
+                batch = clamped_batch(batch, clamp_forces(model, batch.force))
+                res = clamped_result(res, clamp_forces(model, res.force))
+        self._publish(msg.header.stamp, res)
         traj = actuator_trajectory(msg.header, batch, [p.time_from_start for p in msg.points])
         traj.header.frame_id = self._base_frame
         self._pub_trajectory.publish(traj)
-        self._accepted(msg, sample, mode, res)
+        self._accepted(msg, sample, mode, res, violation)
 
-    def _accepted(self, msg, sample, mode, res) -> None:
+    def _accepted(self, msg, sample, mode, res, violation) -> None:
         now = time.monotonic()
         last = self._last_valid_mono
         if last is not None:
@@ -212,7 +259,13 @@ class InverseDynamicsNode(Node):
         self._mode = mode
         self._condition = res.condition
         self._min_singular = res.min_singular_value
-        if self._last_rejected or self._timed_out or self._published_level != OK:
+        self._lock_torque = res.lock_torque
+        self._violation = violation
+        self._limit_checked = True
+        if violation is not None:
+            self._clamped += 1
+        if self._last_rejected or self._timed_out or \
+                self._published_level != (OK if violation is None else WARN):
             self._last_rejected = False
             if self._timed_out:
                 self._timed_out = False
@@ -223,6 +276,9 @@ class InverseDynamicsNode(Node):
         self._rejected += 1
         self._last_rejected = True
         self._last_error = err
+        if isinstance(err, LimitError):
+            self._violation = err.violation
+            self._limit_checked = True
         self.get_logger().warning(f'setpoint rejected, nothing published: {err}',
                                   throttle_duration_sec=LOG_THROTTLE_S)
         self._mark_diagnostics()
@@ -265,9 +321,17 @@ class InverseDynamicsNode(Node):
 
     def _on_hold(self) -> None:
         G, q = self._last_pose
+        model = self._model
         try:
-            res = inverse_dynamics_one(self._model, G, _ZERO3, _ZERO3, q, _ZERO3, _ZERO3)
+            res = inverse_dynamics_one(model, G, _ZERO3, _ZERO3, q, _ZERO3, _ZERO3)
             check_result(res)
+            if self._limited(model):
+                violation = check_limits_one(model, res)
+                if violation is not None:
+                    self._violation = violation
+                    if self._on_violation == 'reject':
+                        raise LimitError(violation)
+                    res = clamped_result(res, clamp_forces(model, res.force))
         except HybridRobotError as err:
             if self._hold_error is None:
                 self._mark_diagnostics()
@@ -276,16 +340,11 @@ class InverseDynamicsNode(Node):
                                     f'nothing published: {err}',
                                     throttle_duration_sec=LOG_THROTTLE_S)
             return
+        if self._hold_error is not None:
+            self._mark_diagnostics()
         self._hold_error = None
-        fm = self._forces_msg
-        fm.data = res.force
-        self._pub_forces.publish(fm)
-        pm = self._powers_msg
-        pm.data = res.power
-        self._pub_powers.publish(pm)
-        self._pub_states.publish(fill_joint_state(self._states_msg,
-                                                  self.get_clock().now().to_msg(),
-                                                  self._base_frame, res))
+        self._publish(self.get_clock().now().to_msg(), res)
+        self._lock_torque = res.lock_torque
 
     # -- diagnostics --------------------------------------------------------------------------
 
@@ -308,6 +367,8 @@ class InverseDynamicsNode(Node):
                               'holding the static forces at the last valid pose')
             return WARN, (f'input timeout (no valid setpoint for {self._timeout_s:g} s): '
                           'publishing nothing')
+        if self._violation is not None:
+            return WARN, f'forces clamped to the limits: {self._violation.describe()}'
         return OK, f'ok ({self._mode})'
 
     def _on_diagnostics_timer(self) -> None:
@@ -339,6 +400,12 @@ class InverseDynamicsNode(Node):
             ('last rejection leg', (e.leg or '') if e else ''),
             ('J_lambda condition', f'{self._condition:.6g}'),
             ('J_lambda min singular value', f'{self._min_singular:.6g}'),
+            ('limits.min_singular_value', f'{self._model.min_singular_value_limit:.6g}'),
+            ('limits.on_violation', self._on_violation),
+            ('last limit state', (self._violation.describe() if self._violation is not None
+                                  else 'ok') if self._limit_checked else 'none yet'),
+            ('limit violations clamped', str(self._clamped)),
+            ('tau_lock (N m)', f'{self._lock_torque:.6g}'),
             ('input age (s)', f'{age:.6g}'),
             ('timed out', str(self._timed_out).lower()),
             ('on_timeout', self._on_timeout),
@@ -397,6 +464,8 @@ class InverseDynamicsNode(Node):
         if 'input_timeout_s' in node_values:
             self._timeout_s = node_values['input_timeout_s']
             self._start_watchdog()
+        if 'limits.on_violation' in node_values:
+            self._on_violation = node_values['limits.on_violation']
         if 'on_timeout' in node_values:
             self._on_timeout = node_values['on_timeout']
             if self._timed_out:
