@@ -45,9 +45,9 @@ def write_setpoint_bag(path, stamps, state, *, extra: dict | None = None,
     return w.close()
 
 
-def reference_outputs(state) -> dict[str, np.ndarray]:
+def reference_outputs(state, model=None) -> dict[str, np.ndarray]:
     """The node's path (inverse_dynamics_one) for every sample."""
-    model = default_model()
+    model = model or default_model()
     out = [inverse_dynamics_one(model, state.position[i], state.velocity[i],
                                 state.acceleration[i], state.quaternion[i],
                                 state.angular_velocity[i], state.angular_acceleration[i])
@@ -55,7 +55,8 @@ def reference_outputs(state) -> dict[str, np.ndarray]:
     return {'displacement': np.array([o.displacement for o in out]),
             'velocity': np.array([o.velocity for o in out]),
             'force': np.array([o.force for o in out]),
-            'power': np.array([o.power for o in out])}
+            'power': np.array([o.power for o in out]),
+            'lock_torque': np.array([o.lock_torque for o in out])}
 
 
 def run_cli(*args: str, timeout: float = 120.0, env: dict | None = None

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from hybrid_robot_dynamics.bag import cdr, setpoint
 from hybrid_robot_dynamics.bag.reader import MessageArrays
 
-from geometry_msgs.msg import Transform, Twist
+from geometry_msgs.msg import Transform, Twist, WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -172,3 +172,73 @@ def test_setpoint_encoder_round_trip():
     m = deserialize_message(rows[7].tobytes(), MultiDOFJointTrajectory)
     assert m.joint_names == ['lower_platform', 'upper_platform']
     assert m.points[0].transforms[1].translation.z == state.position[7][2] + 0.8
+
+
+def _padding(lay: cdr.Layout) -> np.ndarray:
+    """Byte positions of a layout that are CDR padding (neither fixed nor a leaf)."""
+    used = np.zeros(lay.size, dtype=bool)
+    used[lay.fixed] = True
+    for off, kind in lay.leaves.values():
+        used[off:off + cdr._SIZES[kind]] = True
+    used[2:4] = True  # encapsulation options
+    return np.flatnonzero(~used)
+
+
+@seed(20240502)
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 2 ** 32 - 1),
+                          FLOATS), min_size=1, max_size=6),
+       st.sampled_from(['base_link', '', 'a', 'abc', 'odom_frame_7']))
+def test_wrench_stamped_encoder_equals_rclpy(items, frame):
+    """Every byte rclpy writes (all but the padding, where rclpy leaves garbage and the
+    encoder zeros) is equal; rclpy reads back the same bits; the batch decoder reads
+    rclpy's own bytes like rclpy."""
+    enc, p = cdr.wrench_stamped_encoder(frame)
+    sec = np.array([[s] for s, _, _ in items], dtype=np.int64)
+    nsec = np.array([[n] for _, n, _ in items], dtype=np.int64)
+    tau = np.array([[t] for _, _, t in items])
+    rows = enc.encode({p['sec']: (sec, '<i4'), p['nanosec']: (nsec, '<u4'),
+                       p['torque_z']: (tau, '<f8')}, len(items))
+    pad = _padding(enc.layout)
+    assert not rows[:, pad].any()
+    msgs = []
+    for k, (s, n, t) in enumerate(items):
+        m = WrenchStamped()
+        m.header.frame_id = frame
+        m.header.stamp.sec, m.header.stamp.nanosec = s, n
+        m.wrench.torque.z = t
+        msgs.append(m)
+        ref = np.frombuffer(serialize_message(m), dtype=np.uint8)
+        assert len(ref) == enc.size
+        keep = np.setdiff1d(np.arange(enc.size), pad)
+        assert np.array_equal(rows[k, keep], ref[keep])
+        back = deserialize_message(rows[k].tobytes(), WrenchStamped)
+        assert back.header.frame_id == frame
+        assert (back.header.stamp.sec, back.header.stamp.nanosec) == (s, n)
+        assert _same_bits([back.wrench.torque.z], [t])
+        w = back.wrench
+        assert _same_bits([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y], [0.0] * 5)
+    got = cdr.decode_wrench_stamped(_arrays([serialize_message(m) for m in msgs]))
+    assert got['frame_id'] == [frame] * len(items)
+    assert got['stamp_ns'].tolist() == [s * 10 ** 9 + n for s, n, _ in items]
+    assert _same_bits(got['wrench'][:, 5], tau[:, 0])
+
+
+def test_wrench_stamped_decoder_fallback():
+    """rclpy's bytes (garbage padding) of mixed sizes (one longer frame id) and full wrenches
+    decode like rclpy."""
+    msgs = []
+    for i in range(5):
+        m = WrenchStamped()
+        m.header.frame_id = 'base_link' if i != 2 else 'a_much_longer_frame_id'
+        m.header.stamp.sec = i
+        w = m.wrench
+        w.force.x, w.force.y, w.force.z = 1.0 * i, -2.0, 3.5
+        w.torque.x, w.torque.y, w.torque.z = 0.25, -0.5, 7.0 * i
+        msgs.append(m)
+    got = cdr.decode_wrench_stamped(_arrays([serialize_message(m) for m in msgs]))
+    for k, m in enumerate(msgs):
+        w = m.wrench
+        assert got['frame_id'][k] == m.header.frame_id
+        assert got['wrench'][k].tolist() == [w.force.x, w.force.y, w.force.z, w.torque.x,
+                                             w.torque.y, w.torque.z]

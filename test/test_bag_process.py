@@ -34,6 +34,15 @@ def _outputs(bag):
     return np.array(forces), np.array(powers), states
 
 
+def _locks(bag):
+    """Decoded /lock_torque messages of a bag: stamp_ns, frame_id, wrench (N, 6)."""
+    with BagReader(bag) as r:
+        parts = [cdr.decode_wrench_stamped(a) for _, a in r.iter_chunks(['/lock_torque'])
+                 if len(a)]
+    return {k: (np.concatenate([p[k] for p in parts]) if k != 'frame_id'
+                else sum((p[k] for p in parts), [])) for k in parts[0]}
+
+
 @pytest.fixture(scope='module')
 def general_bag(tmp_path_factory):
     d = tmp_path_factory.mktemp('general')
@@ -57,14 +66,26 @@ def test_process_equals_node_path(general_bag, tmp_path):
     assert set(states['name']) == {tuple(f'actuator_{c}' for c in 'ABCDEF')}
     with BagReader(tmp_path / 'out') as r:
         assert {t: i.message_count for t, i in r.topics.items()} == {
-            '/actuator_forces': 301, '/actuator_powers': 301, '/actuator_states': 301}
-        # each output at its setpoint's log time
+            '/actuator_forces': 301, '/actuator_powers': 301, '/actuator_states': 301,
+            '/lock_torque': 301}
+        assert r.topic('/lock_torque').type == 'geometry_msgs/msg/WrenchStamped'
+        # each output at its setpoint's log time, in the node's order per setpoint
         logs = [lt for _, lt, _, _ in r.iter_messages(['/actuator_states'])]
         assert logs == (stamps + 1_000_000).tolist()
+        order = [t for t, _, _, _ in r.iter_messages()][:8]
+        assert order == ['/actuator_forces', '/actuator_powers', '/actuator_states',
+                         '/lock_torque'] * 2, order
+    lock = _locks(tmp_path / 'out')
+    assert lock['stamp_ns'].tolist() == stamps.tolist()
+    assert set(lock['frame_id']) == {'base_link'}
+    assert_close(lock['wrench'][:, 5], ref['lock_torque'], atol=1e-12, what='lock_torque')
+    assert not lock['wrench'][:, :5].any()
     header, table = read_csv(str(tmp_path / 'o.csv'))
-    assert header[0] == 't' and header[13] == 'f_A' and len(header) == 25
+    assert header[0] == 't' and header[13] == 'f_A' and len(header) == 26
+    assert header[25] == 'tau_lock'
     assert_close(table[:, 0], stamps / 1e9, atol=1e-6, what='t')
     assert_close(table[:, 13:19], ref['force'], atol=1e-12, what='csv forces')
+    assert_close(table[:, 25], ref['lock_torque'], atol=1e-12, what='csv tau_lock')
     line = open(tmp_path / 'o.csv').read().splitlines()[5].split(',')
     assert line[0] == '%.17g' % (1_700_000_000 + 0.04)
 
@@ -287,3 +308,87 @@ def test_process_does_not_need_rclpy(tmp_path):
     p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 0, p.stderr
+
+
+LIMITS = ('-p', 'limits.max_force:=[80.0]')  # the general scenario needs up to ~102.5 N
+
+
+def test_limits_reject_like_the_node(general_bag, tmp_path):
+    from hybrid_robot_dynamics.dynamics import inverse_dynamics_one
+    from hybrid_robot_dynamics.limits import check_limits_one
+    bag, stamps, state = general_bag
+    model = default_model().with_overrides({'limits.max_force': [80.0]})
+    viol = [check_limits_one(model, inverse_dynamics_one(
+        model, *(getattr(state, f)[i] for f in state.FIELDS))) for i in range(len(state))]
+    bad = [i for i, v in enumerate(viol) if v is not None]
+    good = np.array([i for i, v in enumerate(viol) if v is None])
+    assert 50 < len(bad) < 250
+    p = run_cli('process', bag, '-o', tmp_path / 'out', '--csv', tmp_path / 'o.csv', *LIMITS)
+    assert p.returncode == 0, p.stderr
+    assert f'processed {len(good)} of 301' in p.stdout
+    err = p.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f'warning: rejected {len(bad)} setpoint(s)')
+    assert f'#{bad[0]}: {viol[bad[0]].describe()}' in err[0], err[0]
+    ref = reference_outputs(state, model)
+    forces, powers, states = _outputs(tmp_path / 'out')
+    assert_close(forces, ref['force'][good], atol=1e-12, what='forces within the limit')
+    assert states['stamp_ns'].tolist() == stamps[good].tolist()
+    assert_close(_locks(tmp_path / 'out')['wrench'][:, 5], ref['lock_torque'][good],
+                 atol=1e-12, what='lock torque within the limit')
+    _, table = read_csv(str(tmp_path / 'o.csv'))
+    assert len(table) == len(good)
+
+
+def test_limits_clamp_like_the_node(general_bag, tmp_path):
+    from hybrid_robot_dynamics.limits import clamp_forces
+    bag, stamps, state = general_bag
+    model = default_model().with_overrides({'limits.max_force': [80.0]})
+    rep = process.process_bag(bag, tmp_path / 'out', model, csv=tmp_path / 'o.csv',
+                              on_violation='clamp')
+    assert (rep.total, rep.processed, rep.rejected) == (301, 301, 0)
+    ref = reference_outputs(state, model)
+    clamped = np.array([clamp_forces(model, tuple(f)) for f in ref['force']])
+    n_clamped = int((np.abs(ref['force']) > 80.0).any(axis=1).sum())
+    assert rep.clamped == n_clamped > 50
+    assert 'clamped the forces of' in rep.summary()
+    forces, powers, states = _outputs(tmp_path / 'out')
+    assert np.abs(forces).max() == 80.0
+    assert_close(forces, clamped, atol=1e-12, what='clamped forces')
+    assert_close(powers, clamped * ref['velocity'], atol=1e-12, what='clamped powers')
+    assert_close(states['effort'], clamped, atol=1e-12, what='clamped effort')
+    assert_close(states['position'], ref['displacement'], atol=1e-12, what='positions')
+    assert_close(_locks(tmp_path / 'out')['wrench'][:, 5], ref['lock_torque'], atol=1e-12,
+                 what='lock torque (not clamped)')
+    _, table = read_csv(str(tmp_path / 'o.csv'))
+    assert_close(table[:, 13:19], clamped, atol=1e-12, what='csv clamped forces')
+    assert_close(table[:, 25], ref['lock_torque'], atol=1e-12, what='csv tau_lock')
+    # the CLI: -p limits.on_violation:=clamp (a node parameter) is taken
+    p = run_cli('process', bag, '-o', tmp_path / 'cli', *LIMITS,
+                '-p', 'limits.on_violation:=clamp')
+    assert p.returncode == 0, p.stderr
+    assert 'processed 301 of 301' in p.stdout
+    assert p.stderr.startswith(f'warning: clamped the forces of {n_clamped} setpoint(s)')
+    assert_close(_outputs(tmp_path / 'cli')[0], clamped, atol=1e-12, what='CLI clamp')
+
+
+def test_node_parameters_on_the_command_line(general_bag, tmp_path):
+    bag, _, _ = general_bag
+    p = run_cli('process', bag, '-o', tmp_path / 'o1', '-p', 'limits.on_violation:=ignore')
+    assert_one_line_error(p, 'limits.on_violation', 'ignore')
+    p = run_cli('process', bag, '-o', tmp_path / 'o2', '-p', 'base_frame:=map',
+                '--base-frame', 'odom')
+    assert_one_line_error(p, '--base-frame', 'base_frame')
+    p = run_cli('process', bag, '-o', tmp_path / 'o3', '-p', 'base_frame:=map')
+    assert p.returncode == 0 and 'processed 0 of 301' in p.stdout
+    assert "header.frame_id: expected 'map'" in p.stderr
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    limits:\n      max_force: [80.0]\n'
+                      '      on_violation: clamp\n')
+    p = run_cli('process', bag, '-o', tmp_path / 'o4', '--params', params)
+    assert p.returncode == 0 and 'processed 301 of 301' in p.stdout, p.stderr
+    assert 'clamped the forces' in p.stderr
+    p = run_cli('process', bag, '-o', tmp_path / 'o5', '--params', params,
+                '-p', 'limits.on_violation:=reject')
+    assert p.returncode == 0 and 'warning: rejected' in p.stderr, p.stderr
+    for name in ('o1', 'o2'):
+        assert not (tmp_path / name).exists()

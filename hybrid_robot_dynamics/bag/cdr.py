@@ -40,11 +40,14 @@ FLOAT64_MULTI_ARRAY = [('layout', [('dim', ('seq', MULTI_ARRAY_DIMENSION)),
                                    ('data_offset', 'u4')]), ('data', ('seq', 'f8'))]
 JOINT_STATE = [('header', HEADER), ('name', ('seq', 'string')), ('position', ('seq', 'f8')),
                ('velocity', ('seq', 'f8')), ('effort', ('seq', 'f8'))]
+WRENCH = [('force', VECTOR3), ('torque', VECTOR3)]
+WRENCH_STAMPED = [('header', HEADER), ('wrench', WRENCH)]
 
 SPECS = {
     'trajectory_msgs/msg/MultiDOFJointTrajectory': MULTI_DOF_JOINT_TRAJECTORY,
     'std_msgs/msg/Float64MultiArray': FLOAT64_MULTI_ARRAY,
     'sensor_msgs/msg/JointState': JOINT_STATE,
+    'geometry_msgs/msg/WrenchStamped': WRENCH_STAMPED,
 }
 ENCAPSULATION = b'\x00\x01\x00\x00'
 _SIZES = {'f8': 8, 'i4': 4, 'u4': 4}
@@ -275,6 +278,52 @@ def joint_state_encoder(names, frame_id: str = '') -> tuple[RowEncoder, dict]:
         'velocity': tuple(('velocity', i) for i in range(k)),
         'effort': tuple(('effort', i) for i in range(k))}
     return enc, paths
+
+
+WRENCH_LEAVES = tuple(('wrench', part, axis) for part in ('force', 'torque')
+                      for axis in ('x', 'y', 'z'))
+"""Leaf paths of a WrenchStamped's six wrench components: force x, y, z, torque x, y, z."""
+
+
+def wrench_stamped_encoder(frame_id: str = '') -> tuple[RowEncoder, dict]:
+    """Encoder of ``WrenchStamped`` with the given frame id; returns the leaf paths of
+    ``sec``, ``nanosec``, ``force`` (3), ``torque`` (3), ``torque_z`` and ``wrench`` (6)."""
+    zero3 = {'x': 0.0, 'y': 0.0, 'z': 0.0}
+    enc = RowEncoder(WRENCH_STAMPED, {
+        'header': {'stamp': {'sec': 0, 'nanosec': 0}, 'frame_id': frame_id},
+        'wrench': {'force': dict(zero3), 'torque': dict(zero3)}})
+    paths = {
+        'sec': (('header', 'stamp', 'sec'),), 'nanosec': (('header', 'stamp', 'nanosec'),),
+        'force': WRENCH_LEAVES[:3], 'torque': WRENCH_LEAVES[3:],
+        'torque_z': (('wrench', 'torque', 'z'),), 'wrench': WRENCH_LEAVES}
+    return enc, paths
+
+
+def decode_wrench_stamped(arrays) -> dict[str, Any]:
+    """Stamps (ns), frame ids and wrenches (N, 6: force x, y, z, torque x, y, z) of
+    WrenchStamped messages; rclpy per message for those that fit no layout."""
+    n = len(arrays)
+    stamp = np.empty(n, dtype=np.int64)
+    frame: list = [None] * n
+    wrench = np.empty((n, 6))
+    for size, idx in split_by_size(arrays.size):
+        rows = arrays.select(idx).uniform_rows()
+        layouts, fallback = group_layouts(rows, WRENCH_STAMPED)
+        for lay, mask in layouts:
+            r = rows[mask]
+            sec = gather(r, lay, [('header', 'stamp', 'sec')], '<i4')[:, 0].astype(np.int64)
+            nsec = gather(r, lay, [('header', 'stamp', 'nanosec')], '<u4')[:, 0]
+            stamp[idx[mask]] = sec * 1_000_000_000 + nsec
+            wrench[idx[mask]] = gather(r, lay, WRENCH_LEAVES)
+            for j in idx[mask]:
+                frame[j] = lay.strings[('header', 'frame_id')]
+        for j in idx[fallback]:
+            msg = deserialize_rclpy(arrays.data(int(j)), 'geometry_msgs/msg/WrenchStamped')
+            stamp[j] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            frame[j] = msg.header.frame_id
+            f, t = msg.wrench.force, msg.wrench.torque
+            wrench[j] = (f.x, f.y, f.z, t.x, t.y, t.z)
+    return {'stamp_ns': stamp, 'frame_id': frame, 'wrench': wrench}
 
 
 def decode_float64_arrays(arrays, type_name: str = 'std_msgs/msg/Float64MultiArray'

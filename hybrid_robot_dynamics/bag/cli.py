@@ -41,20 +41,60 @@ def _play(args) -> int:
         raise _cli_error(err) from err
 
 
+def node_settings(params_file: str | None, overrides: Sequence[str]
+                  ) -> tuple[list[str], dict]:
+    """Split ``-p NAME:=VALUE`` overrides into the model's (returned as texts, for
+    :func:`..cli.load_model`) and the node parameters' (``params.NODE_PARAMETERS``, e.g.
+    ``limits.on_violation``, ``base_frame``), validated; node parameters set in the params
+    file count too, ``-p`` wins."""
+    from .. import params
+    node_names = {p.name for p in params.NODE_PARAMETERS}
+    node: dict = {}
+    if params_file:
+        import yaml
+        with open(params_file, encoding='utf-8') as fh:
+            flat = params.flatten_params_yaml(yaml.safe_load(fh), str(params_file))
+        node.update({n: params.coerce(n, v) for n, v in flat.items() if n in node_names})
+    model_texts = []
+    for text in overrides:
+        name, value = params.parse_override(text)
+        if name in node_names:
+            node[name] = params.coerce(name, value)
+        else:
+            model_texts.append(text)
+    return model_texts, node
+
+
 def _process(args) -> int:
-    from ..cli import load_model
+    from ..cli import CliError, load_model
     from . import process
-    model = load_model(args.params, args.overrides)
+    model_texts, node = node_settings(None, args.overrides)
+    model = load_model(args.params, model_texts)  # reports a bad params file in one line
+    if args.params:
+        node = {**node_settings(args.params, ())[1], **node}
+    base_frame = node.get('base_frame', setpoint_default_frame())
+    if args.base_frame is not None:
+        if 'base_frame' in node and node['base_frame'] != args.base_frame:
+            raise CliError(f'--base-frame {args.base_frame!r} contradicts base_frame = '
+                           f'{node["base_frame"]!r} (-p or params file): give one')
+        base_frame = args.base_frame
     try:
         rep = process.process_bag(args.bag, args.output, model,
                                   setpoint_topic=args.setpoint_topic, csv=args.csv,
-                                  base_frame=args.base_frame, stderr=sys.stderr)
+                                  base_frame=base_frame, stderr=sys.stderr,
+                                  on_violation=node.get('limits.on_violation', 'reject'))
     except BagError as err:
         raise _cli_error(err) from err
-    print(rep.summary().splitlines()[0])
-    if rep.rejected:
-        print('warning: ' + rep.summary().splitlines()[1], file=sys.stderr)
+    lines = rep.summary().splitlines()
+    print(lines[0])
+    for line in lines[1:]:
+        print('warning: ' + line, file=sys.stderr)
     return 0
+
+
+def setpoint_default_frame() -> str:
+    from .setpoint import DEFAULT_BASE_FRAME
+    return DEFAULT_BASE_FRAME
 
 
 def _info(args) -> int:
@@ -133,7 +173,11 @@ def add_parsers(sub) -> None:
                         description='Read the setpoints of BAG without DDS, compute the '
                                     'node\'s outputs in batches and write them to the bag '
                                     'OUT_BAG (actuator_forces, actuator_powers, '
-                                    'actuator_states); optionally the MODEL.md CSV.')
+                                    'actuator_states, lock_torque); optionally the MODEL.md '
+                                    'CSV with a tau_lock column. Limits (-p limits.*) are '
+                                    'handled by -p limits.on_violation:=reject (default: '
+                                    'such setpoints are rejected) or :=clamp, as the node '
+                                    'does.')
     pr.add_argument('bag', metavar='BAG')
     pr.add_argument('-o', '--output', required=True, metavar='OUT_BAG')
     pr.add_argument('--csv', metavar='OUT.csv', help='also write the MODEL.md CSV '
@@ -141,8 +185,9 @@ def add_parsers(sub) -> None:
     _model_args(pr)
     pr.add_argument('--setpoint-topic', default='/setpoint', metavar='TOPIC',
                     help='the setpoint topic (/setpoint)')
-    pr.add_argument('--base-frame', default='base_link', metavar='FRAME',
-                    help='the frame id setpoints must carry (base_link)')
+    pr.add_argument('--base-frame', default=None, metavar='FRAME',
+                    help='the frame id setpoints must carry and outputs are expressed in '
+                         '(base_link; same as -p base_frame:=FRAME)')
     pr.set_defaults(func=_process)
 
     inf = sub.add_parser('info', help='topics, types, counts and duration of a bag',

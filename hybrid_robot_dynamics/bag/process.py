@@ -3,10 +3,17 @@
 Reads the setpoint topic without DDS (numpy CDR decoding, rclpy only for messages whose layout
 differs), validates each setpoint as the node does, computes all outputs with the batch
 library, and writes a bag of the node's output topics (``/actuator_forces``,
-``/actuator_powers``, ``/actuator_states``), each message at its setpoint's log time and the
-JointState stamped with the setpoint's ``header.stamp``. The output is written under a
-temporary name beside the target and renamed at the end, so a failed run leaves nothing at the
-output path. Rejected setpoints are counted and reported; the rest are processed.
+``/actuator_powers``, ``/actuator_states``, ``/lock_torque``), each message at its setpoint's
+log time, the JointState and the WrenchStamped stamped with the setpoint's ``header.stamp``.
+The output is written under a temporary name beside the target and renamed at the end, so a
+failed run leaves nothing at the output path. Rejected setpoints are counted and reported; the
+rest are processed.
+
+Limits (``limits.*``) are handled as the node does by ``limits.on_violation``: ``reject``
+counts a sample beyond a limit as rejected (reason: the violation's ``describe()``);
+``clamp`` writes its forces clamped to ``limits.max_force`` (powers = clamped f * v, effort =
+clamped f) and counts it as clamped. The optional CSV is MODEL.md's plus a ``tau_lock``
+column.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import numpy as np
 
 from ..dynamics import DynamicsResult, inverse_dynamics
 from ..errors import HybridRobotError
+from ..limits import check_limits, clamp_forces, has_limits
 from ..model import LEG_NAMES, RobotModel
 from . import cdr, setpoint
 from .errors import BagExistsError
@@ -32,8 +40,11 @@ from .writer import BagWriter, message_block_dtype
 FORCES_TOPIC = '/actuator_forces'
 POWERS_TOPIC = '/actuator_powers'
 STATES_TOPIC = '/actuator_states'
+LOCK_TOPIC = '/lock_torque'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
+WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
+ON_VIOLATION = ('reject', 'clamp')
 JOINT_NAMES = tuple(f'actuator_{leg}' for leg in LEG_NAMES)
 BATCH = 32768
 """Setpoints computed per library call (several chunks are gathered to this size)."""
@@ -51,7 +62,9 @@ class ProcessReport:
     total: int = 0
     processed: int = 0
     rejected: int = 0
+    clamped: int = 0
     first_rejections: list = field(default_factory=list)
+    first_clamped: list = field(default_factory=list)
     seconds: float = 0.0
     csv: str | None = None
 
@@ -63,6 +76,10 @@ class ProcessReport:
         if self.rejected:
             lines.append(f'rejected {self.rejected} setpoint(s); first: ' + '; '.join(
                 f'#{i}: {r}' for i, r in self.first_rejections))
+        if self.clamped:
+            lines.append(f'clamped the forces of {self.clamped} setpoint(s) to the limits '
+                         '(limits.on_violation: clamp); first: ' + '; '.join(
+                             f'#{i}: {r}' for i, r in self.first_clamped))
         return '\n'.join(lines)
 
 
@@ -91,7 +108,8 @@ def compute(model: RobotModel, state) -> tuple[np.ndarray, DynamicsResult, list]
             todo.append((a, a + s))
             continue
         bad = ~np.all([np.isfinite(getattr(r, f)).all(axis=1) for f in
-                       ('displacement', 'velocity', 'force', 'power')], axis=0)
+                       ('displacement', 'velocity', 'force', 'power')]
+                      + [np.isfinite(r.lock_torque)], axis=0)
         for i in np.flatnonzero(bad):
             rejected.append((a + int(i), 'outputs: not six finite values (nothing published)'))
         for k, name in enumerate(names):
@@ -110,26 +128,53 @@ def _reason(err: HybridRobotError) -> str:
     return f'{err.field}{leg}: {err.reason}'
 
 
+def apply_limits(model: RobotModel, res: DynamicsResult, on_violation: str
+                 ) -> tuple[np.ndarray, DynamicsResult, list]:
+    """The node's limit handling on a batch: returns the mask of samples to write, their
+    results and ``[(position, describe())]`` of the samples beyond a limit (rejected with
+    ``reject``, written with clamped forces and powers = clamped f * v with ``clamp``)."""
+    n = res.force.shape[0]
+    if not n or not has_limits(model):
+        return np.ones(n, dtype=bool), res, []
+    status = check_limits(model, res)
+    bad = np.flatnonzero(~status.ok)
+    if not len(bad):
+        return np.ones(n, dtype=bool), res, []
+    hits = [(int(i), status.violation(int(i)).describe()) for i in bad]
+    if on_violation == 'clamp':
+        force = clamp_forces(model, res.force)
+        return np.ones(n, dtype=bool), dataclasses.replace(
+            res, force=force, power=force * res.velocity), hits
+    ok = status.ok
+    return ok, DynamicsResult(*(getattr(res, f.name)[ok]
+                                for f in dataclasses.fields(DynamicsResult))), hits
+
+
 class OutputEncoder:
-    """The three output messages of N setpoints as one block of MCAP Message records
-    (forces, powers, states interleaved per setpoint, as the node publishes them)."""
+    """The four output messages of N setpoints as one block of MCAP Message records
+    (forces, powers, states, lock torque interleaved per setpoint, as the node publishes
+    them)."""
 
     def __init__(self, writer: BagWriter, frame_id: str = 'base_link'):
         self.w = writer
         self.t_f = writer.add_topic(FORCES_TOPIC, FLOAT64_MULTI_ARRAY)
         self.t_p = writer.add_topic(POWERS_TOPIC, FLOAT64_MULTI_ARRAY)
         self.t_s = writer.add_topic(STATES_TOPIC, JOINT_STATE)
+        self.t_l = writer.add_topic(LOCK_TOPIC, WRENCH_STAMPED)
         self.enc_a, self.paths_a = cdr.float64_multi_array_encoder(6)
         self.enc_s, self.paths_s = cdr.joint_state_encoder(JOINT_NAMES, frame_id)
+        self.enc_l, self.paths_l = cdr.wrench_stamped_encoder(frame_id)
         self.rec_a = message_block_dtype(self.enc_a.size)
         self.rec_s = message_block_dtype(self.enc_s.size)
-        self.dtype = np.dtype([('f', self.rec_a), ('p', self.rec_a), ('s', self.rec_s)])
+        self.rec_l = message_block_dtype(self.enc_l.size)
+        self.dtype = np.dtype([('f', self.rec_a), ('p', self.rec_a), ('s', self.rec_s),
+                               ('l', self.rec_l)])
         step = self.dtype.itemsize
-        self.offsets = np.array([0, self.rec_a.itemsize, 2 * self.rec_a.itemsize],
+        self.offsets = np.array([self.dtype.fields[k][1] for k in ('f', 'p', 's', 'l')],
                                 dtype=np.uint64)
         self.per_chunk = max(1, writer.mcap.chunk_size // step)
         self.channels = np.array([self.t_f.channel_id, self.t_p.channel_id,
-                                  self.t_s.channel_id], dtype=np.uint16)
+                                  self.t_s.channel_id, self.t_l.channel_id], dtype=np.uint16)
 
     def write(self, log_time, publish_time, stamp_ns, res: DynamicsResult) -> None:
         n = len(log_time)
@@ -137,21 +182,25 @@ class OutputEncoder:
             b = min(n, a + self.per_chunk)
             self._write(log_time[a:b], publish_time[a:b], stamp_ns[a:b],
                         res.displacement[a:b], res.velocity[a:b], res.force[a:b],
-                        res.power[a:b])
+                        res.power[a:b], res.lock_torque[a:b])
 
-    def _write(self, log, pub, stamp, lam, vel, force, power) -> None:
+    def _write(self, log, pub, stamp, lam, vel, force, power, lock) -> None:
         n = len(log)
         mc = self.w.mcap
         blk = np.empty(n, dtype=self.dtype)
+        sec = ((stamp // 1_000_000_000).reshape(-1, 1), '<i4')
+        nsec = ((stamp % 1_000_000_000).reshape(-1, 1), '<u4')
         for key, topic, rec, data in (
                 ('f', self.t_f, self.rec_a, self.enc_a.encode({self.paths_a: (force, '<f8')}, n)),
                 ('p', self.t_p, self.rec_a, self.enc_a.encode({self.paths_a: (power, '<f8')}, n)),
                 ('s', self.t_s, self.rec_s, self.enc_s.encode({
-                    self.paths_s['sec']: ((stamp // 1_000_000_000).reshape(-1, 1), '<i4'),
-                    self.paths_s['nanosec']: ((stamp % 1_000_000_000).reshape(-1, 1), '<u4'),
+                    self.paths_s['sec']: sec, self.paths_s['nanosec']: nsec,
                     self.paths_s['position']: (lam, '<f8'),
                     self.paths_s['velocity']: (vel, '<f8'),
-                    self.paths_s['effort']: (force, '<f8')}, n))):
+                    self.paths_s['effort']: (force, '<f8')}, n)),
+                ('l', self.t_l, self.rec_l, self.enc_l.encode({
+                    self.paths_l['sec']: sec, self.paths_l['nanosec']: nsec,
+                    self.paths_l['torque_z']: (lock.reshape(-1, 1), '<f8')}, n))):
             sub = blk[key]
             sub['op'] = 5
             sub['len'] = rec['data'].shape[0] + 22
@@ -162,7 +211,8 @@ class OutputEncoder:
             sub['data'] = data
         step = np.uint64(self.dtype.itemsize)
         offs = (np.arange(n, dtype=np.uint64)[:, None] * step + self.offsets).ravel()
-        mc.add_block(blk, np.tile(self.channels, n), np.repeat(log.astype(np.uint64), 3), offs)
+        mc.add_block(blk, np.tile(self.channels, n),
+                     np.repeat(log.astype(np.uint64), len(self.channels)), offs)
 
 
 class Progress:
@@ -204,10 +254,14 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
                 setpoint_topic: str = '/setpoint', csv: str | None = None,
                 base_frame: str = setpoint.DEFAULT_BASE_FRAME, stderr: TextIO = sys.stderr,
                 progress: bool | None = None, compression: str = 'zstd',
-                csv_writer: Callable | None = None) -> ProcessReport:
-    """Process ``bag`` into the bag ``output`` (see the module docstring). Raises
+                csv_writer: Callable | None = None,
+                on_violation: str = 'reject') -> ProcessReport:
+    """Process ``bag`` into the bag ``output`` (see the module docstring); ``on_violation``
+    is the node parameter ``limits.on_violation`` (``'reject'`` | ``'clamp'``). Raises
     :class:`~.errors.BagError` (or :class:`~..errors.HybridRobotError`) on failure, leaving
     nothing at ``output``."""
+    from ..params import coerce
+    on_violation = coerce('limits.on_violation', on_violation)
     t0 = time.perf_counter()
     target = Path(output)
     if target.exists():
@@ -237,6 +291,16 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
                 for pos, reason in rej:
                     _reject(report, int(sp.index[pos]), reason)
                 good = sp.take(ok)
+                keep, res, hits = apply_limits(model, res, on_violation)
+                if on_violation == 'clamp':
+                    report.clamped += len(hits)
+                    for pos, reason in hits[:max(0, MAX_REPORTED - len(report.first_clamped))]:
+                        report.first_clamped.append((int(good.index[pos]), reason))
+                else:
+                    for pos, reason in hits:
+                        _reject(report, int(good.index[pos]), reason)
+                    if len(hits):
+                        good = good.take(keep)
                 report.processed += len(good)
                 enc.write(good.log_time, good.publish_time, good.stamp_ns, res)
                 if table is not None:
@@ -295,8 +359,10 @@ def _write_csv(path: str, table: list, csv_writer: Callable | None) -> None:
         stamp = np.concatenate([s for s, _ in table])
         res = [np.concatenate([getattr(r, f) for _, r in table])
                for f in ('displacement', 'velocity', 'force', 'power')]
+        lock = np.concatenate([r.lock_torque for _, r in table])
     else:
         stamp = np.empty(0, dtype=np.int64)
         res = [np.empty((0, 6)) for _ in range(4)]
+        lock = np.empty(0)
     t = (stamp // 1_000_000_000).astype(float) + (stamp % 1_000_000_000) * 1e-9
-    (csv_writer or report_mod.write_csv)(str(path), t, *res)
+    (csv_writer or report_mod.write_csv)(str(path), t, *res, extra=[('tau_lock', lock)])
