@@ -15,14 +15,14 @@ import pytest
 import ros_helpers
 from bag_helpers import FIXTURE
 from helpers import assert_close
-from test_bag_process import _outputs
+from test_bag_process import _locks, _outputs
 
 from hybrid_robot_dynamics.bag import process
 from hybrid_robot_dynamics.bag.reader import BagReader
 from hybrid_robot_dynamics.model import default_model
 
 N = 301
-OUTPUTS = ('/actuator_forces', '/actuator_powers', '/actuator_states')
+OUTPUTS = ('/actuator_forces', '/actuator_powers', '/actuator_states', '/lock_torque')
 
 
 class Verb:
@@ -71,7 +71,7 @@ def test_fixture_holds_setpoints_and_node_outputs():
     with BagReader(FIXTURE) as r:
         assert {t: i.message_count for t, i in r.topics.items()} == {
             '/setpoint': N, '/actuator_forces': N, '/actuator_powers': N,
-            '/actuator_states': N}
+            '/actuator_states': N, '/lock_torque': N}
         assert r.finalised
 
 
@@ -86,6 +86,11 @@ def test_process_offline_equals_the_recorded_node(tmp_path):
         assert_close(s[k], s_rec[k], atol=1e-12, what=f'states.{k}: process vs node')
     assert s['stamp_ns'].tolist() == s_rec['stamp_ns'].tolist()
     assert s['name'] == s_rec['name']
+    lock, lock_rec = _locks(tmp_path / 'out'), _locks(FIXTURE)
+    assert_close(lock['wrench'], lock_rec['wrench'], atol=1e-12,
+                 what='lock_torque: process vs recorded node')
+    assert lock['stamp_ns'].tolist() == lock_rec['stamp_ns'].tolist()
+    assert lock['frame_id'] == lock_rec['frame_id']
 
 
 def test_replay_fixture_through_the_node(tmp_path):
@@ -97,7 +102,7 @@ def test_replay_fixture_through_the_node(tmp_path):
     with ros_helpers.running_node('replay_side') as link:
         rec = Verb('record', '-o', bag, *OUTPUTS)
         try:
-            rec.wait_text('record: subscribed to /actuator_', 3)
+            rec.wait_text('record: subscribed to /', len(OUTPUTS))
             probes = set()
             for _ in range(40):  # bounded: 40 x 0.25 s
                 msg = link.good()
@@ -105,9 +110,9 @@ def test_replay_fixture_through_the_node(tmp_path):
                 link.publish(msg)
                 deadline = time.monotonic() + 0.25
                 while time.monotonic() < deadline and \
-                        rec.stderr().count('record: first message on') < 3:
+                        rec.stderr().count('record: first message on') < len(OUTPUTS):
                     time.sleep(0.01)
-                if rec.stderr().count('record: first message on') >= 3:
+                if rec.stderr().count('record: first message on') >= len(OUTPUTS):
                     break
             else:
                 pytest.fail(f'the recorder got no output within 10 s:\n{rec.stderr()}')
@@ -136,6 +141,13 @@ def test_replay_fixture_through_the_node(tmp_path):
     for key in ('position', 'velocity', 'effort'):
         assert_close(s[key], s_rec[key], atol=1e-12, what=f'states.{key}: replay vs fixture')
     assert s['stamp_ns'].tolist() == s_rec['stamp_ns'].tolist()
+    lock, lock_rec = _locks(bag), _locks(FIXTURE)
+    stamps = lock['stamp_ns'].tolist()
+    k = sum(1 for ns in stamps if (ns // 1_000_000_000, ns % 1_000_000_000) in probes)
+    assert len(stamps) - k == N, f'{len(stamps) - k} of {N} lock_torque outputs recorded'
+    assert stamps[k:] == lock_rec['stamp_ns'].tolist()
+    assert_close(lock['wrench'][k:], lock_rec['wrench'], atol=1e-12,
+                 what='lock_torque: replay vs fixture')
 
 
 def _wait_quiescent(bag, quiet_s: float = 1.5, timeout: float = 30.0) -> None:

@@ -7,9 +7,10 @@ setpoints and the node's outputs recorded by ``record``.
 Steps: write the setpoints to a temporary bag (stamps t0 + k * 10 ms, t0 fixed, so the
 fixture does not depend on the clock); start the node the way ``ros2 run`` finds it
 (``<prefix>/lib/hybrid_robot_dynamics/inverse_dynamics_node`` with the installed params file);
-start ``record`` on the setpoint and the three output topics; once it has subscribed to the
-outputs, ``play`` the setpoints (waiting for two subscribers on ``/setpoint``: the node and the
-recorder); ``record`` stops after 4 x 301 messages. Uses its own ROS_DOMAIN_ID and LOCALHOST
+start ``record`` on the setpoint and the four output topics (actuator_forces, actuator_powers,
+actuator_states, lock_torque); once it has subscribed to the four outputs, ``play`` the setpoints
+(waiting for two subscribers on ``/setpoint``: the node and the recorder); ``record`` stops
+after 5 x 301 messages. Uses its own ROS_DOMAIN_ID and LOCALHOST
 discovery.
 """
 
@@ -29,7 +30,8 @@ sys.path.insert(0, str(ROOT / 'test'))
 
 from bag_helpers import FIXTURE, general_setpoints, write_setpoint_bag  # noqa: E402
 
-TOPICS = ('/setpoint', '/actuator_forces', '/actuator_powers', '/actuator_states')
+TOPICS = ('/setpoint', '/actuator_forces', '/actuator_powers', '/actuator_states',
+          '/lock_torque')
 N = 301
 
 
@@ -76,9 +78,12 @@ def make(out: Path = FIXTURE, domain_id: int | None = None) -> Path:
             [_exe('inverse_dynamics_node'), '--ros-args', '--params-file', str(_share())],
             env=env, stdout=open(logs['node'], 'w'), stderr=subprocess.STDOUT)
         procs['record'] = subprocess.Popen(
-            [cli, 'record', '-o', str(rec_out), *TOPICS, '--max-messages', str(4 * N)],
+            [cli, 'record', '-o', str(rec_out), *TOPICS,
+             '--max-messages', str(len(TOPICS) * N)],
             env=env, stdout=open(logs['record'], 'w'), stderr=subprocess.STDOUT)
-        _wait_for(logs['record'], 'record: subscribed to /actuator_', 3, 30.0, procs['record'])
+        # the outputs (the node publishes them); /setpoint has a publisher only once play runs
+        _wait_for(logs['record'], 'record: subscribed to /', len(TOPICS) - 1, 30.0,
+                  procs['record'])
         play = subprocess.run([cli, 'play', str(setpoints), '--min-subscribers', '2',
                                '--wait-for-subscribers', '20'], env=env, capture_output=True,
                               text=True, timeout=60)
@@ -91,7 +96,7 @@ def make(out: Path = FIXTURE, domain_id: int | None = None) -> Path:
                 p.send_signal(2)
                 p.wait(timeout=15)
     text = logs['record'].read_text()
-    if f'wrote {4 * N} messages' not in text:
+    if f'wrote {len(TOPICS) * N} messages' not in text:
         sys.exit(f'make_fixture: the recording is incomplete:\n{text}')
     if out.exists():
         shutil.rmtree(out)

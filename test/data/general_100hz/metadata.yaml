@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 2995291446
+    nanoseconds: 2998759677
   starting_time:
-    nanoseconds_since_epoch: 1797198133627716407
-  message_count: 1204
+    nanoseconds_since_epoch: 1797200010571418929
+  message_count: 1505
   topics_with_message_count:
     - topic_metadata:
         name: /actuator_forces
@@ -74,6 +74,28 @@ rosbag2_bagfile_information:
         type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
       message_count: 301
     - topic_metadata:
+        name: /lock_torque
+        type: geometry_msgs/msg/WrenchStamped
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: unknown
+            depth: 0
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+      message_count: 301
+    - topic_metadata:
         name: /setpoint
         type: trajectory_msgs/msg/MultiDOFJointTrajectory
         serialization_format: cdr
@@ -102,9 +124,9 @@ rosbag2_bagfile_information:
   files:
     - path: general_100hz_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797198133627716407
+        nanoseconds_since_epoch: 1797200010571418929
       duration:
-        nanoseconds: 2995291446
-      message_count: 1204
+        nanoseconds: 2998759677
+      message_count: 1505
   custom_data: null
   ros_distro: jazzy
