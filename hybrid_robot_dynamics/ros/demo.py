@@ -8,9 +8,10 @@ Run it in the ROS environment (``source scripts/env.sh`` after ``make build``)::
 It starts the installed ``inverse_dynamics_node`` (``--params-file`` the installed
 ``config/hybrid_robot.yaml``), waits until its outputs are matched, starts
 ``setpoint_publisher`` (scenario general, loop false, rate_hz 100.0, waiting for the node's
-subscription), collects ``actuator_states`` and ``actuator_powers`` for the whole pass
-(301 samples at 100 Hz), writes the MODEL.md CSV (t = setpoint stamp - first stamp), the
-plot and the summary, checks the forces against the library, and stops both with SIGINT.
+subscription), collects ``actuator_states``, ``actuator_powers`` and ``lock_torque`` for the
+whole pass (301 samples at 100 Hz), writes the MODEL.md CSV (t = setpoint stamp - first
+stamp) with ``tau_lock`` last, the plot and the summary, checks the forces and tau_lock
+against the library, and stops both with SIGINT.
 Exit status 0 on success.
 """
 
@@ -71,11 +72,12 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
+    from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from .. import report
-    from ..dynamics import inverse_dynamics, static_forces
+    from ..dynamics import PlatformState, inverse_dynamics
     from ..model import model_from_file
     from ..trajectories import scenario_state
 
@@ -88,6 +90,7 @@ def main(argv=None) -> int:
     qos = QoSProfile(depth=max(1000, 2 * n_expected))
     states: list = []
     powers: list = []
+    locks: list = []
     lock = threading.Lock()
 
     def on_states(m):
@@ -98,8 +101,13 @@ def main(argv=None) -> int:
         with lock:
             powers.append(m)
 
+    def on_lock(m):
+        with lock:
+            locks.append(m)
+
     s1 = node.create_subscription(JointState, 'actuator_states', on_states, qos)
     s2 = node.create_subscription(Float64MultiArray, 'actuator_powers', on_powers, qos)
+    s3 = node.create_subscription(WrenchStamped, 'lock_torque', on_lock, qos)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     stop = threading.Event()
@@ -116,7 +124,8 @@ def main(argv=None) -> int:
         print(f'demo: ROS_DOMAIN_ID={env.get("ROS_DOMAIN_ID")}; starting {node_exe.name}')
         procs.append(subprocess.Popen([str(node_exe), '--ros-args', '--params-file',
                                        str(params)], env=env, stdin=subprocess.DEVNULL))
-        _wait(lambda: s1.get_publisher_count() >= 1 and s2.get_publisher_count() >= 1,
+        _wait(lambda: s1.get_publisher_count() >= 1 and s2.get_publisher_count() >= 1
+              and s3.get_publisher_count() >= 1,
               opts.timeout, 'inverse_dynamics_node outputs')
         time.sleep(0.3)  # let the node's side of the match complete too
         print(f'demo: starting {pub_exe.name} (general, one pass at {opts.rate_hz:g} Hz)')
@@ -126,14 +135,17 @@ def main(argv=None) -> int:
              '-p', f'rate_hz:={float(opts.rate_hz)!r}', '-p', 'wait_for_subscribers:=1'],
             env=env, stdin=subprocess.DEVNULL))
         _wait(lambda: len(states) >= n_expected and len(powers) >= n_expected
-              or any(p.poll() is not None for p in procs),
-              opts.timeout, f'{n_expected} actuator_states and actuator_powers')
+              and len(locks) >= n_expected or any(p.poll() is not None for p in procs),
+              opts.timeout, f'{n_expected} actuator_states, actuator_powers and lock_torque')
         if any(p.poll() is not None for p in procs):
             raise RuntimeError('a demo process exited early: '
                                + ', '.join(f'{p.args[0]} -> {p.returncode}' for p in procs))
         with lock:
             st = states[:n_expected]
             pw = powers[:n_expected]
+            lk = locks[:n_expected]
+        if [m.header.stamp for m in lk] != [m.header.stamp for m in st]:
+            raise RuntimeError('lock_torque and actuator_states are out of step')
         stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
                            for m in st], dtype=np.int64)
         t = (stamps - stamps[0]) / 1e9
@@ -141,21 +153,27 @@ def main(argv=None) -> int:
         vel = np.array([m.velocity for m in st])
         force = np.array([m.effort for m in st])
         power = np.array([m.data for m in pw])
+        tau = np.array([m.wrench.torque.z for m in lk])
         out = pathlib.Path(opts.out)
         out.mkdir(parents=True, exist_ok=True)
-        report.write_csv(str(out / 'demo.csv'), t, lam, vel, force, power)
+        report.write_csv(str(out / 'demo.csv'), t, lam, vel, force, power,
+                         extra=[('tau_lock', tau)])
         title = 'general scenario through inverse_dynamics_node (DDS)'
         report.plot(str(out / 'demo.png'), t, force, power, title)
         model = model_from_file(str(params))
         ref_state = scenario_state('general', t, model.h)
         ref = inverse_dynamics(model, ref_state)
-        static = static_forces(model, ref_state.position[:1], ref_state.quaternion[:1])[0]
-        print(report.summary_text(t, force, power, static, title))
+        static = inverse_dynamics(model, PlatformState.at_rest(ref_state.position[:1],
+                                                               ref_state.quaternion[:1]))
+        print(report.summary_text(t, force, power, static.force[0], title))
+        print(report.lock_text(t, tau, float(static.lock_torque[0]),
+                               model.parameters['geometry.lower_first_axis']))
         dev = float(np.max(np.abs(force - ref.force)))
-        print(f'max |f_node - f_library| over the pass = {dev:.3g} N '
-              f'(library batch on the stamps\' t grid)')
+        dev_tau = float(np.max(np.abs(tau - ref.lock_torque)))
+        print(f'max |f_node - f_library| over the pass = {dev:.3g} N, max |tau_node - '
+              f'tau_library| = {dev_tau:.3g} N m (library batch on the stamps\' t grid)')
         print(f'wrote {out / "demo.csv"} ({len(t)} rows) and {out / "demo.png"}')
-        status = 0 if dev < 1e-9 else 1
+        status = 0 if dev < 1e-9 and dev_tau < 1e-9 else 1
         if status:
             print('demo: the node\'s forces differ from the library\'s', file=sys.stderr)
     except (TimeoutError, RuntimeError) as err:
