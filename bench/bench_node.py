@@ -48,7 +48,7 @@ def echo_main(executor_kind: str) -> int:
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from hybrid_robot_dynamics.ros.node import OUTPUT_QOS, make_executor, spin
+    from hybrid_robot_dynamics.ros.node import OUTPUT_QOS, SETPOINT_QOS, make_executor, spin
 
     rclpy.init()
     node = rclpy.create_node('bench_echo')
@@ -60,7 +60,7 @@ def echo_main(executor_kind: str) -> int:
         out.data = (float(s.sec), float(s.nanosec), 0.0, 0.0, 0.0, 0.0)
         pub.publish(out)
 
-    node.create_subscription(MultiDOFJointTrajectory, 'setpoint', cb, OUTPUT_QOS)
+    node.create_subscription(MultiDOFJointTrajectory, 'setpoint', cb, SETPOINT_QOS)
     executor = make_executor(executor_kind)
     executor.add_node(node)
     try:

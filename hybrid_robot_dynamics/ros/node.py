@@ -45,6 +45,7 @@ Command line: ``inverse_dynamics_node [--executor events|single] --ros-args ...`
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import sys
 import time
@@ -75,8 +76,13 @@ NODE_NAME = 'inverse_dynamics'
 
 OUTPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
-"""Outputs and the setpoint subscription: reliable, keep last 10 (what a
+"""Outputs: reliable, keep last 10 (what a
 JointGroupEffortController subscribes with)."""
+
+SETPOINT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+"""The setpoint subscription: reliable, keeps up to 100 setpoints (0.1 s at 1 kHz), so that a
+scheduling stall of the node delays setpoints instead of dropping them."""
 
 DIAGNOSTICS_PERIOD_S = 1.0
 DIAGNOSTICS_MIN_INTERVAL_S = 0.02
@@ -155,7 +161,7 @@ class InverseDynamicsNode(Node):
         self._states_msg = JointState()
         self._lock_msg = WrenchStamped()
         self._sub = self.create_subscription(MultiDOFJointTrajectory, 'setpoint',
-                                             self._on_setpoint, OUTPUT_QOS)
+                                             self._on_setpoint, SETPOINT_QOS)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer)
         self._watchdog = None
         self._start_watchdog()
@@ -372,6 +378,9 @@ class InverseDynamicsNode(Node):
         return OK, f'ok ({self._mode})'
 
     def _on_diagnostics_timer(self) -> None:
+        # the executable runs with automatic collection off (see main): collect reference
+        # cycles here, once a second, instead of at a random setpoint
+        gc.collect()
         now = time.monotonic()
         dt = now - self._rate_mono
         if dt > 0:
@@ -534,6 +543,10 @@ def run(factory, name: str, executor_kind: str = DEFAULT_EXECUTOR) -> int:
         executor = make_executor(executor_kind)  # first: a signal from here on is handled
         node = factory()
         executor.add_node(node)
+        # what exists now lives as long as the node: keep it out of the cyclic collector, so
+        # that a full collection does not walk it in the middle of a setpoint callback
+        gc.collect()
+        gc.freeze()
         spin(executor)
     except HybridRobotError as err:
         rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
@@ -558,6 +571,9 @@ def main(args=None) -> int:
     if not init_or_explain(argv, NODE_NAME):
         return 1
     opts = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    # no automatic cyclic collection in the setpoint callbacks: the 1 Hz diagnostics timer
+    # collects instead (refcounting frees everything else at once, as always)
+    gc.disable()
     return run(InverseDynamicsNode, NODE_NAME, opts.executor)
 
 
