@@ -27,7 +27,6 @@ import shlex
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -167,7 +166,7 @@ def main() -> int:
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
 
-    from hybrid_robot_dynamics.ros.node import DEFAULT_EXECUTOR, make_executor
+    from hybrid_robot_dynamics.ros.node import BackgroundSpin, DEFAULT_EXECUTOR, make_executor
 
     kind = opts.executor or DEFAULT_EXECUTOR
     prefix = None
@@ -207,14 +206,7 @@ def main() -> int:
     s2 = node.create_subscription(Float64MultiArray, 'echo', on_echo, deep)
     executor = make_executor('events')
     executor.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
+    spinner = BackgroundSpin(executor)
     node_cmd = [str(prefix / 'lib' / PKG / 'inverse_dynamics_node'), '--executor', kind,
                 '--ros-args', '--params-file', str(params), '-p', 'input_timeout_s:=1.0']
     me = str(pathlib.Path(__file__).resolve())
@@ -242,8 +234,7 @@ def main() -> int:
         print(f'bench_node: {err}', file=sys.stderr)
         status = 1
     finally:
-        stop.set()
-        spinner.join(timeout=5)
+        spinner.stop()
         for p in procs:
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)

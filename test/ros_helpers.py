@@ -414,3 +414,14 @@ def running_node(test_name: str, *args: str, ros_args: tuple[str, ...] = ()):
             rc = proc.stop()
             assert_clean_exit(proc, rc)
             assert alive, 'the node died during the tests'
+
+
+def attach_parameter_client(link: Link):
+    """Give ``link`` an ``AsyncParameterClient`` of the running node (``link.client``), with
+    its services available -- what ``ros2 param`` talks to."""
+    from rclpy.parameter_client import AsyncParameterClient
+
+    link.client = AsyncParameterClient(link.side.node, 'inverse_dynamics')
+    assert link.client.wait_for_services(timeout_sec=START_TIMEOUT_S), \
+        'parameter services of /inverse_dynamics not available'
+    return link.client

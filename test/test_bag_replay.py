@@ -10,7 +10,6 @@ import subprocess
 import tempfile
 import time
 
-import numpy as np
 import pytest
 import ros_helpers
 from bag_helpers import FIXTURE

@@ -8,7 +8,6 @@ import signal
 import pytest
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics_one
@@ -66,8 +65,7 @@ def test_integers_in_params_file_are_converted(side, tmp_path):
                                   '    gravity: [0, 0, -10]\n')
     with rh.running_node('test_node_lifecycle_ints', ros_args=('--params-file', str(path))
                          ) as link:
-        client = AsyncParameterClient(link.side.node, 'inverse_dynamics')
-        assert client.wait_for_services(timeout_sec=rh.START_TIMEOUT_S)
+        client = rh.attach_parameter_client(link)
         names = ['inertia.lower_platform_mass', 'gravity']
         res = link.side.call(client.get_parameters(names))
         assert res.values[0].type == ParameterType.PARAMETER_DOUBLE

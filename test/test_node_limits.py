@@ -16,7 +16,6 @@ import math
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics, inverse_dynamics_one, scenario_state
@@ -33,9 +32,7 @@ OK_LEVEL, WARN_LEVEL, ERROR_LEVEL = b'\x00', b'\x01', b'\x02'
 @pytest.fixture(scope='module')
 def link():
     with rh.running_node('test_node_limits') as link:
-        link.client = AsyncParameterClient(link.side.node, 'inverse_dynamics')
-        assert link.client.wait_for_services(timeout_sec=rh.START_TIMEOUT_S), \
-            'parameter services of /inverse_dynamics not available'
+        rh.attach_parameter_client(link)
         yield link
 
 

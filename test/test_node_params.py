@@ -9,7 +9,6 @@ import pytest
 import yaml
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import build_model, inverse_dynamics_one
@@ -23,9 +22,7 @@ K = 4  # the sample used for force checks
 @pytest.fixture(scope='module')
 def link():
     with rh.running_node('test_node_params') as link:
-        link.client = AsyncParameterClient(link.side.node, 'inverse_dynamics')
-        assert link.client.wait_for_services(timeout_sec=rh.START_TIMEOUT_S), \
-            'parameter services of /inverse_dynamics not available'
+        rh.attach_parameter_client(link)
         yield link
 
 

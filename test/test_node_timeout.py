@@ -8,7 +8,6 @@ import time
 
 import pytest
 from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics_one
@@ -21,8 +20,7 @@ ZERO = (0.0, 0.0, 0.0)
 @pytest.fixture(scope='module')
 def link():
     with rh.running_node('test_node_timeout') as link:
-        link.client = AsyncParameterClient(link.side.node, 'inverse_dynamics')
-        assert link.client.wait_for_services(timeout_sec=rh.START_TIMEOUT_S)
+        rh.attach_parameter_client(link)
         yield link
 
 

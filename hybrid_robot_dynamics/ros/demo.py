@@ -80,6 +80,7 @@ def main(argv=None) -> int:
     from ..dynamics import PlatformState, inverse_dynamics
     from ..model import model_from_file
     from ..trajectories import scenario_state
+    from .node import BackgroundSpin
 
     node_exe, params = _installed('inverse_dynamics_node')
     pub_exe, _ = _installed('setpoint_publisher')
@@ -110,14 +111,7 @@ def main(argv=None) -> int:
     s3 = node.create_subscription(WrenchStamped, 'lock_torque', on_lock, qos)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    spinner = threading.Thread(target=spin, daemon=True)
-    spinner.start()
+    spinner = BackgroundSpin(executor)
     procs: list[subprocess.Popen] = []
     status = 1
     try:
@@ -191,8 +185,7 @@ def main(argv=None) -> int:
             if rc != 0:
                 print(f'demo: {p.args[0]} exited with {rc}', file=sys.stderr)
                 status = status or 1
-        stop.set()
-        spinner.join(timeout=5)
+        spinner.stop()
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()

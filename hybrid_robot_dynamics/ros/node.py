@@ -48,6 +48,7 @@ import argparse
 import gc
 import math
 import sys
+import threading
 import time
 
 import numpy as np
@@ -506,6 +507,25 @@ def spin(executor, context=None) -> None:
     ok = (context or rclpy.get_default_context()).ok
     while ok():
         executor.spin_once(timeout_sec=0.1)
+
+
+class BackgroundSpin:
+    """Spin ``executor`` with ``spin_once`` in a daemon thread until :meth:`stop` (for tools
+    that listen while their main thread does other work: the demo, the bench)."""
+
+    def __init__(self, executor, period_s: float = 0.05):
+        self._executor = executor
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(period_s,), daemon=True)
+        self._thread.start()
+
+    def _run(self, period_s: float) -> None:
+        while not self._stop.is_set():
+            self._executor.spin_once(timeout_sec=period_s)
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout=timeout)
 
 
 def init_or_explain(argv, name: str) -> bool:
