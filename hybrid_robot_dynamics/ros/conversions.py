@@ -316,6 +316,10 @@ def check_six_finite(values: Sequence[float], what: str) -> None:
 
 def check_result(result: SampleResult) -> None:
     """Check every output vector of a single-sample result (:func:`check_six_finite`)."""
+    f, p, x, v = result.force, result.power, result.displacement, result.velocity
+    if (len(f) == len(p) == len(x) == len(v) == 6
+            and _ISFINITE(sum(f) + sum(p) + sum(x) + sum(v) + result.lock_torque)):
+        return  # the usual case, in one test: a sum is finite only if every term is
     check_six_finite(result.force, 'actuator_forces')
     check_six_finite(result.power, 'actuator_powers')
     check_six_finite(result.displacement, 'actuator_states.position')
