@@ -135,11 +135,11 @@ def _leg_constants(model: RobotModel) -> tuple:
     return k
 
 
-def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
+def _leg_loads(sqrt, k, axis, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
     """Loads of one leg (or of arrays of legs) from its end-point motion.
 
-    (kx, ky, kz): the unit first axis of the leg's base U joint (the base-frame vertical z for
-    every leg of the paper's robot; the cross turns about it). d = S4 - S1 (dx, dy, dz), its
+    ``axis``: None for the base-frame vertical z (every leg of the paper's robot), else
+    (kx, ky, kz), the unit first axis of the leg's base U joint; the cross turns about it. d = S4 - S1 (dx, dy, dz), its
     rate d_dot (vx, vy, vz) and acceleration d_ddot (ax, ay, az); b = acceleration of S1
     (bx, by, bz). Returns ``(L, L_dot, u, W, T, rho)`` flattened to components: leg length
     and rate, axis u, the load W the leg passes to S4 (its share of the generalized force of a
@@ -163,18 +163,30 @@ def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, 
     uddy = (ay - Ldd * uy - t * udy) * iL
     uddz = (az - Ldd * uz - t * udz) * iL
     # leg frame: n = k x u / rho, w = u x n = (k - (k.u) u) / rho
-    ua = kx * ux + ky * uy + kz * uz
-    cx = ky * uz - kz * uy
-    cy = kz * ux - kx * uz
-    cz = kx * uy - ky * ux
-    rho = sqrt(cx * cx + cy * cy + cz * cz)
-    ir = 1.0 / (rho + 1e-300)
-    nx = cx * ir
-    ny = cy * ir
-    nz = cz * ir
-    wx = (kx - ua * ux) * ir
-    wy = (ky - ua * uy) * ir
-    wz = (kz - ua * uz) * ir
+    if axis is None:  # k = z: the same formulas with the zeros left out
+        ua = uz
+        rho = sqrt(ux * ux + uy * uy)
+        ir = 1.0 / (rho + 1e-300)
+        nx = -uy * ir
+        ny = ux * ir
+        nz = 0.0
+        wx = -ua * ux * ir
+        wy = -ua * uy * ir
+        wz = rho
+    else:
+        kx, ky, kz = axis
+        ua = kx * ux + ky * uy + kz * uz
+        cx = ky * uz - kz * uy
+        cy = kz * ux - kx * uz
+        cz = kx * uy - ky * ux
+        rho = sqrt(cx * cx + cy * cy + cz * cz)
+        ir = 1.0 / (rho + 1e-300)
+        nx = cx * ir
+        ny = cy * ir
+        nz = cz * ir
+        wx = (kx - ua * ux) * ir
+        wy = (ky - ua * uy) * ir
+        wz = (kz - ua * uz) * ir
     un = nx * udx + ny * udy + nz * udz
     uw = wx * udx + wy * udy + wz * udz
     n_udd = nx * uddx + ny * uddy + nz * uddz
@@ -217,6 +229,28 @@ def _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, 
     Wy = Wu * uy + Wn * ny + Ww * wy
     Wz = Wu * uz + Wn * nz + Ww * wz
     return L, Ld, ux, uy, uz, Wx, Wy, Wz, Tx, Ty, Tz, rho
+
+
+def _leg_axes(model: RobotModel) -> tuple:
+    """Per leg: None where the first U-joint axis is z, else its (kx, ky, kz) (cached)."""
+    axes = model.__dict__.get('_kernel_axes')
+    if axes is None:
+        axes = tuple(None if a == (0.0, 0.0, 1.0) else a for a in model.first_axes_list)
+        object.__setattr__(model, '_kernel_axes', axes)  # a derived cache, not a change
+    return axes
+
+
+def _group_axes(model: RobotModel) -> tuple:
+    """The batch kernel's axis argument for legs A-C and D-F: None when all three are z,
+    else three (3, 1) columns."""
+    out = []
+    for legs in (slice(0, 3), slice(3, 6)):
+        if all(a is None for a in _leg_axes(model)[legs]):
+            out.append(None)
+        else:
+            fa = model.first_axes[legs]
+            out.append((fa[:, 0:1], fa[:, 1:2], fa[:, 2:3]))
+    return tuple(out)
 
 
 def _sym3_closed_form(ops, a11, a22, a33, a12, a13, a23):
@@ -449,21 +483,21 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     # vertical through G turns the lower legs' S4 and the upper legs' S1)
     Fpsi = 0.0
     dpsi = [0.0] * 6
-    axes = model.first_axes_list
+    axes = _leg_axes(model)
     for i in range(6):
         px, py, _ = p[i]
         bx0, by0, _ = b[i]
-        kx, ky, kz = axes[i]
+        axis = axes[i]
         if i < 3:
             dx = Gx + px - bx0
             dy = Gy + py - by0
             dz = Gz
-            r = _leg_loads(sqrt, k, kx, ky, kz, dx, dy, dz, vGx, vGy, vGz, aGx, aGy, aGz,
+            r = _leg_loads(sqrt, k, axis, dx, dy, dz, vGx, vGy, vGz, aGx, aGy, aGz,
                            0.0, 0.0, 0.0)
         else:
             qjx, qjy, qjz, vx, vy, vz, ddx, ddy, ddz = _upper_leg_motion(
                 Q, px, py, wx, wy, wz, ex, ey, ez)
-            r = _leg_loads(sqrt, k, kx, ky, kz, qjx - bx0, qjy - by0, h + qjz, vx, vy, vz,
+            r = _leg_loads(sqrt, k, axis, qjx - bx0, qjy - by0, h + qjz, vx, vy, vz,
                            ddx, ddy, ddz, aGx, aGy, aGz)
         L, Ld, u_x, u_y, u_z, Wx, Wy, Wz, Tx, Ty, Tz, rho = r
         lam_i = L - L0
@@ -668,10 +702,8 @@ def _batch_chunk(model, k, arrays, out, offset):
     vGx, vGy, vGz = vG
     aGx, aGy, aGz = aG
     # lower legs (3, n)
-    kax = model.first_axes[:, 0][:, col]
-    kay = model.first_axes[:, 1][:, col]
-    kaz = model.first_axes[:, 2][:, col]
-    lower = _leg_loads(sqrt, k, kax[:3], kay[:3], kaz[:3], Gx + (p[:3, 0] - b[:3, 0])[:, col],
+    lower_axis, upper_axis = _group_axes(model)
+    lower = _leg_loads(sqrt, k, lower_axis, Gx + (p[:3, 0] - b[:3, 0])[:, col],
                        Gy + (p[:3, 1] - b[:3, 1])[:, col], np.broadcast_to(Gz, (3, Gz.size)),
                        vGx, vGy, vGz, aGx, aGy, aGz, 0.0, 0.0, 0.0)
     # upper legs: q_j = Q p_j (3, n)
@@ -680,7 +712,7 @@ def _batch_chunk(model, k, arrays, out, offset):
     ex, ey, ez = e
     qjx, qjy, qjz, vx, vy, vz, ddx, ddy, ddz = _upper_leg_motion(
         Q, p[3:, 0][:, col], p[3:, 1][:, col], wx, wy, wz, ex, ey, ez)
-    upper = _leg_loads(sqrt, k, kax[3:], kay[3:], kaz[3:], qjx - b[3:, 0][:, col],
+    upper = _leg_loads(sqrt, k, upper_axis, qjx - b[3:, 0][:, col],
                        qjy - b[3:, 1][:, col],
                        model.h + qjz, vx, vy, vz, ddx, ddy, ddz, aGx, aGy, aGz)
     Ll, Ldl, uxl, uyl, uzl, Wxl, Wyl, Wzl, _, _, _, rhol = lower
