@@ -139,11 +139,12 @@ def _leg_loads(sqrt, k, axis, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
     """Loads of one leg (or of arrays of legs) from its end-point motion.
 
     ``axis``: None for the base-frame vertical z (every leg of the paper's robot), else
-    (kx, ky, kz), the unit first axis of the leg's base U joint; the cross turns about it. d = S4 - S1 (dx, dy, dz), its
-    rate d_dot (vx, vy, vz) and acceleration d_ddot (ax, ay, az); b = acceleration of S1
-    (bx, by, bz). Returns ``(L, L_dot, u, W, T, rho)`` flattened to components: leg length
-    and rate, axis u, the load W the leg passes to S4 (its share of the generalized force of a
-    motion of S4), the leg's total inertia-plus-gravity force T, and rho = |k x u|.
+    (kx, ky, kz), the unit first axis of the leg's base U joint; the cross turns about it.
+    d = S4 - S1 (dx, dy, dz), its rate d_dot (vx, vy, vz) and acceleration d_ddot
+    (ax, ay, az); b = acceleration of S1 (bx, by, bz). Returns ``(L, L_dot, u, W, T, rho)``
+    flattened to components: leg length and rate, axis u, the load W the leg passes to S4
+    (its share of the generalized force of a motion of S4), the leg's total
+    inertia-plus-gravity force T, and rho = |k x u|.
     """
     m1, m2, m3, Au, An, Aw, J1z, gx, gy, gz, hl2, hl3 = k
     L = sqrt(dx * dx + dy * dy + dz * dz)

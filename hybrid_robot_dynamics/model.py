@@ -46,8 +46,8 @@ class RobotModel:
     ``tangential``); ``lower_yaw_free``: the lower legs do not resist yaw (vertical axes), so
     the translation lock carries tau_lock.
     Limits (``limits.*``, expanded per leg): ``stroke_limits`` (6, 2) [min, max] of lambda
-    (-inf / inf where a bound is 0, i.e. disabled), ``speed_limits`` (6,) and ``force_limits`` (6,) (inf where
-    disabled), ``min_singular_value_limit``.
+    (-inf / inf where a bound is 0, i.e. disabled), ``speed_limits`` (6,) and
+    ``force_limits`` (6,) (inf where disabled), ``min_singular_value_limit``.
 
     Leg inertia: cylinder and piston share the leg's rotation, so their *central* inertias are
     summed in the leg frame [u, n, u x n]: ``leg_inertia_unw`` = (axial, about n, about u x n).

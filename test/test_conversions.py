@@ -14,9 +14,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from hybrid_robot_dynamics import (SingularConfigurationError, StateError, WorkspaceError,
-                                   default_model, inverse_dynamics, inverse_dynamics_one,
-                                   scenario_state)
+from hybrid_robot_dynamics import (HybridRobotError, SingularConfigurationError, StateError,
+                                   WorkspaceError, build_model, default_model,
+                                   inverse_dynamics, inverse_dynamics_one, scenario_state)
 from hybrid_robot_dynamics.params import MODEL_PARAMETERS, NODE_PARAMETERS
 from hybrid_robot_dynamics.ros import conversions as conv
 from hybrid_robot_dynamics.ros import parameters as rp
@@ -238,3 +238,72 @@ def test_lock_torque_message_and_clamped_results():
     assert np.array_equal(cb.power, cb.force * batch.velocity)
     with pytest.raises(conv.OutputError, match='lock_torque'):
         conv.check_result(res._replace(lock_torque=math.nan))
+
+
+# ---------------------------------------------------------------------------------------------
+# The node's fast path: the setpoint read straight from its CDR
+
+def _raw_cases():
+    """Serialized setpoints: good ones in both joint orders, quasi-static, and a spread of bad
+    or unusual ones (every kind must give the same answer as the deserializing path)."""
+    from rclpy.serialization import serialize_message
+
+    model = build_model()
+    state = scenario_state('general', np.linspace(0.0, 3.0, 24), model.h)
+    cases = []
+    for k in range(24):
+        sample = tuple(tuple(getattr(state, f)[k].tolist()) for f in state.FIELDS)
+        msg = conv.setpoint_message([conv.setpoint_point(*sample, model.h,
+                                                         dynamic=k % 4 != 1)],
+                                    'map' if k % 9 == 5 else 'base_link',
+                                    Time(sec=100 + k, nanosec=7 * k))
+        p = msg.points[0]
+        if k % 3 == 0:
+            msg.joint_names.reverse()
+            p.transforms.reverse()
+            p.velocities.reverse()
+            p.accelerations.reverse()
+        if k % 5 == 1:
+            p.transforms[0].rotation.x = 0.3
+        if k % 7 == 2 and p.velocities:
+            p.velocities = p.velocities[:1]
+        if k % 11 == 3:
+            msg.joint_names = ['lower_platform', 'middle_platform']
+        if k % 13 == 4:
+            msg.points = [p, p]
+        if k % 8 == 6:
+            p.accelerations[0].linear.z = math.nan
+        if k == 10:
+            msg.points = []
+        cases.append(serialize_message(msg))
+    return model, cases
+
+
+def test_raw_cdr_path_equals_the_deserializing_path():
+    from rclpy.serialization import deserialize_message
+
+    model, cases = _raw_cases()
+    kinds = set()
+    for data in cases:
+        msg = deserialize_message(data, MultiDOFJointTrajectory)
+        try:
+            full = conv.setpoint_sample(msg, 'base_link', model.h)
+        except HybridRobotError as err:
+            full = ('error', type(err), str(err))
+        try:
+            fast = conv.raw_setpoint_sample(data, 'base_link', model.h)
+        except HybridRobotError as err:
+            fast = ('error', type(err), str(err))
+        if fast is None:  # not the usual layout: the node deserializes instead
+            kinds.add('fallback')
+            assert len(msg.points) != 1 or msg.header.frame_id != 'base_link' or \
+                len(msg.points[0].velocities) not in (0, 2), msg
+            continue
+        if fast[0] == 'error':
+            kinds.add('error')
+            assert fast == full
+            continue
+        kinds.add('ok')
+        assert fast[:4] == full
+        assert fast[4] == (msg.header.stamp.sec, msg.header.stamp.nanosec)
+    assert kinds == {'ok', 'error', 'fallback'}, kinds

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 from typing import Sequence
 
 import numpy as np
@@ -169,6 +170,15 @@ def point_sample(point: MultiDOFJointTrajectoryPoint, i: int, lo: int, up: int,
         ep = (v.x, v.y, v.z)
     else:
         aG = el = aH = ep = _ZERO3
+    return values_sample(i, lo, up, h, nv, na, G, ql, Hp, qu, vG, wl, vH, om, aG, el, aH, ep)
+
+
+def values_sample(i: int, lo: int, up: int, h: float, nv: int, na: int, G, ql, Hp, qu, vG, wl,
+                  vH, om, aG, el, aH, ep) -> tuple[Sample, str]:
+    """The checks of :func:`point_sample` on the values of point ``i``, already taken out of
+    the message: translations and rotations of the lower / upper platform, their twists
+    (linear, angular) and accelerations; ``nv`` / ``na`` the numbers of twists and
+    accelerations (2, or 0: all zero)."""
     groups = (G, ql, Hp, qu, vG, wl, vH, om, aG, el, aH, ep)
     if not _ISFINITE(sum(G + ql + Hp + qu + vG + wl + vH + om + aG + el + aH + ep)):
         _raise_nonfinite(groups, i, lo, up)
@@ -253,6 +263,86 @@ def check_header(msg: MultiDOFJointTrajectory, base_frame: str) -> tuple[int, in
     if not msg.points:
         raise StateError('points', [], 'no trajectory points')
     return lo, up
+
+
+_STAMP = struct.Struct('<iI').unpack_from
+_U32 = struct.Struct('<I').unpack_from
+_TRANSFORMS = struct.Struct('<14d').unpack_from  # two Transforms: translation xyz, rotation xyzw
+_TWISTS = struct.Struct('<12d').unpack_from      # two Twists: linear xyz, angular xyz
+_CDR_LE = b'\x00\x01\x00\x00'
+
+
+def _cdr_string(data: bytes, pos: int) -> tuple[str, int]:
+    pos += (4 - pos) % 4  # align 4 (CDR offsets count from after the 4-byte header)
+    n = _U32(data, pos)[0]
+    return data[pos + 4:pos + 3 + n].decode(), pos + 4 + n
+
+
+def raw_setpoint_sample(data: bytes, base_frame: str, h: float):
+    """:func:`setpoint_sample` straight from the serialized (CDR, little-endian) setpoint, for
+    the usual layout: one point with 2 transforms and 0 or 2 twists and accelerations, the
+    right frame id. Returns ``(sample, mode, lo, up, (sec, nanosec))``, raises exactly what
+    :func:`setpoint_sample` raises for the same message (the same checks run on the same
+    values), or returns None for any other layout: then deserialize the message and call
+    :func:`setpoint_sample`, which reports what is wrong with it. About 10 us against the
+    ~60 us of rclpy's deserialization of this type."""
+    try:
+        if data[:4] != _CDR_LE:
+            return None
+        stamp = _STAMP(data, 4)
+        frame, pos = _cdr_string(data, 12)
+        if frame != base_frame:
+            return None
+        pos += (4 - pos) % 4
+        n = _U32(data, pos)[0]
+        pos += 4
+        names = []
+        for _ in range(n):
+            name, pos = _cdr_string(data, pos)
+            names.append(name)
+        lo, up = joint_indices(names)
+        pos += (4 - pos) % 4
+        if _U32(data, pos)[0] != 1:  # one point
+            return None
+        if _U32(data, pos + 4)[0] != 2:  # two transforms (pos + 4 is 4-aligned)
+            return None
+        pos += 8
+        pos += (4 - pos) % 8  # align 8
+        tr = _TRANSFORMS(data, pos)
+        pos += 112
+        nv = _U32(data, pos)[0]
+        pos += 4
+        if nv == 2:
+            pos += (4 - pos) % 8
+            vel = _TWISTS(data, pos)
+            pos += 96
+        elif nv != 0:
+            return None
+        pos += (4 - pos) % 4
+        na = _U32(data, pos)[0]
+        pos += 4
+        if na == 2:
+            pos += (4 - pos) % 8
+            acc = _TWISTS(data, pos)
+        elif na != 0:
+            return None
+    except (struct.error, UnicodeDecodeError):
+        return None
+    a, b = 7 * lo, 7 * up
+    G, ql, Hp, qu = tr[a:a + 3], tr[a + 3:a + 7], tr[b:b + 3], tr[b + 3:b + 7]
+    if nv:
+        a, b = 6 * lo, 6 * up
+        vG, wl, vH, om = vel[a:a + 3], vel[a + 3:a + 6], vel[b:b + 3], vel[b + 3:b + 6]
+    else:
+        vG = wl = vH = om = _ZERO3
+    if na:
+        a, b = 6 * lo, 6 * up
+        aG, el, aH, ep = acc[a:a + 3], acc[a + 3:a + 6], acc[b:b + 3], acc[b + 3:b + 6]
+    else:
+        aG = el = aH = ep = _ZERO3
+    sample, mode = values_sample(0, lo, up, h, nv, na, G, ql, Hp, qu, vG, wl, vH, om, aG, el,
+                                 aH, ep)
+    return sample, mode, lo, up, stamp
 
 
 def setpoint_sample(msg: MultiDOFJointTrajectory, base_frame: str, h: float

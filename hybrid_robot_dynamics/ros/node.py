@@ -53,12 +53,14 @@ import time
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
@@ -70,7 +72,8 @@ from ..model import build_model
 from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
 from .conversions import (LimitError, OutputError, actuator_trajectory, check_batch,
                           check_result, clamped_batch, clamped_result, fill_joint_state,
-                          fill_lock_torque, message_error, setpoint_sample, setpoint_state)
+                          fill_lock_torque, message_error, raw_setpoint_sample,
+                          setpoint_sample, setpoint_state)
 from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
 
 NODE_NAME = 'inverse_dynamics'
@@ -162,7 +165,7 @@ class InverseDynamicsNode(Node):
         self._states_msg = JointState()
         self._lock_msg = WrenchStamped()
         self._sub = self.create_subscription(MultiDOFJointTrajectory, 'setpoint',
-                                             self._on_setpoint, SETPOINT_QOS)
+                                             self._on_setpoint, SETPOINT_QOS, raw=True)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer)
         self._watchdog = None
         self._start_watchdog()
@@ -175,14 +178,25 @@ class InverseDynamicsNode(Node):
 
     # -- the hot path -------------------------------------------------------------------------
 
-    def _on_setpoint(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_setpoint(self, data: bytes) -> None:
+        """The subscription takes the serialized setpoint: the usual layout is read straight
+        from its CDR (:func:`.conversions.raw_setpoint_sample`), anything else is
+        deserialized by rclpy and checked by :func:`.conversions.setpoint_sample` -- the same
+        checks either way."""
         self._received += 1
         model = self._model  # one read: a parameter swap between here and the end is not seen
         try:
-            if len(msg.points) > 1:
-                self._on_trajectory(msg, model)
-                return
-            sample, mode, lo, up = setpoint_sample(msg, self._base_frame, model.h)
+            fast = raw_setpoint_sample(data, self._base_frame, model.h)
+            if fast is None:
+                msg = deserialize_message(data, MultiDOFJointTrajectory)
+                if len(msg.points) > 1:
+                    self._on_trajectory(msg, model)
+                    return
+                sample, mode, lo, up = setpoint_sample(msg, self._base_frame, model.h)
+                stamp = msg.header.stamp
+            else:
+                sample, mode, lo, up, (sec, nanosec) = fast
+                stamp = Time(sec=sec, nanosec=nanosec)
             try:
                 res = inverse_dynamics_one(model, *sample)
             except HybridRobotError as err:
@@ -201,8 +215,8 @@ class InverseDynamicsNode(Node):
         except Exception as err:  # noqa: BLE001 - never die in a callback
             self._reject(OutputError('setpoint', None, f'internal error: {err!r}'))
             return
-        self._publish(msg.header.stamp, res)
-        self._accepted(msg, sample, mode, res, violation)
+        self._publish(stamp, res)
+        self._accepted(stamp, sample, mode, res, violation)
 
     def _publish(self, stamp, res) -> None:
         """The per-sample outputs, ``actuator_forces`` first, reusing the message objects."""
@@ -250,9 +264,9 @@ class InverseDynamicsNode(Node):
         traj = actuator_trajectory(msg.header, batch, [p.time_from_start for p in msg.points])
         traj.header.frame_id = self._base_frame
         self._pub_trajectory.publish(traj)
-        self._accepted(msg, sample, mode, res, violation)
+        self._accepted(msg.header.stamp, sample, mode, res, violation)
 
-    def _accepted(self, msg, sample, mode, res, violation) -> None:
+    def _accepted(self, stamp, sample, mode, res, violation) -> None:
         now = time.monotonic()
         last = self._last_valid_mono
         if last is not None:
@@ -262,7 +276,7 @@ class InverseDynamicsNode(Node):
         self._last_valid_mono = now
         self._valid += 1
         self._last_pose = (sample[0], sample[3])
-        self._last_stamp = msg.header.stamp
+        self._last_stamp = stamp
         self._mode = mode
         self._condition = res.condition
         self._min_singular = res.min_singular_value
