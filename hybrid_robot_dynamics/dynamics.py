@@ -411,11 +411,41 @@ def _solve3(cx, cy, cz, Fx, Fy, Fz):
             (Fx * c01x + Fy * c01y + Fz * c01z) * idet)
 
 
+def _block_spectrum(sqrt, eigs, cx, cy, cz, scale):
+    """For the block J with rows c_k scaled by sqrt(scale): the largest and smallest
+    eigenvalue of J J^T, the middle one, and det J.
+
+    The smallest singular value is best taken as |det J| / sqrt(largest * middle)
+    (:func:`_smallest_singular`): det J from the triple product carries an absolute error of
+    about eps, so sigma_min gets a relative error of about eps * condition, where the smallest
+    eigenvalue of J J^T would give eps * condition^2."""
+    g = _gram(cx, cy, cz, scale)
+    emax, emin = eigs(*g)
+    det = (cx[0] * (cy[1] * cz[2] - cz[1] * cy[2]) + cy[0] * (cz[1] * cx[2] - cx[1] * cz[2])
+           + cz[0] * (cx[1] * cy[2] - cy[1] * cx[2])) * (scale * sqrt(scale))
+    return emax, emin, g[0] + g[1] + g[2] - emax - emin, det
+
+
+def _smallest_singular_float(emax, emin, mid, det):
+    if mid > 1e-12 * emax:
+        return abs(det) / math.sqrt(emax * mid)
+    return math.sqrt(emin) if emin > 0.0 else 0.0  # two (nearly) zero singular values
+
+
+def _smallest_singular_array(emax, emin, mid, det):
+    ok = mid > 1e-12 * emax
+    return np.where(ok, np.abs(det) / np.sqrt(np.where(ok, emax * mid, 1.0)),
+                    np.sqrt(np.maximum(emin, 0.0)))
+
+
 def _gram(cx, cy, cz, scale):
     """The six distinct entries of scale * J J^T, J's rows c_k = (cx[k], cy[k], cz[k])."""
-    def dot(i, j):
-        return scale * (cx[i] * cx[j] + cy[i] * cy[j] + cz[i] * cz[j])
-    return dot(0, 0), dot(1, 1), dot(2, 2), dot(0, 1), dot(0, 2), dot(1, 2)
+    x0, x1, x2 = cx[0], cx[1], cx[2]
+    y0, y1, y2 = cy[0], cy[1], cy[2]
+    z0, z1, z2 = cz[0], cz[1], cz[2]
+    return (scale * (x0 * x0 + y0 * y0 + z0 * z0), scale * (x1 * x1 + y1 * y1 + z1 * z1),
+            scale * (x2 * x2 + y2 * y2 + z2 * z2), scale * (x0 * x1 + y0 * y1 + z0 * z1),
+            scale * (x0 * x2 + y0 * y2 + z0 * z2), scale * (x1 * x2 + y1 * y2 + z1 * z2))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -536,13 +566,15 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     MHz += Mz
 
     # conditioning of the normalised blocks; a singular pose is refused before solving
-    emax_l, emin_l = _sym3_extreme_eigs_float(*_gram(ux, uy, uz, 1.0))
-    emax_u, emin_u = _sym3_extreme_eigs_float(*_gram(ax_, ay_, az_, 1.0 / (model.r * model.r)))
+    emax_l, *rest = _block_spectrum(math.sqrt, _sym3_extreme_eigs_float, ux, uy, uz, 1.0)
+    smin_l = _smallest_singular_float(emax_l, *rest)
+    emax_u, *rest = _block_spectrum(math.sqrt, _sym3_extreme_eigs_float, ax_, ay_, az_,
+                                    1.0 / (model.r * model.r))
+    smin_u = _smallest_singular_float(emax_u, *rest)
     emax = emax_l if emax_l > emax_u else emax_u
-    emin = emin_l if emin_l < emin_u else emin_u
-    smin = math.sqrt(emin) if emin > 0.0 else 0.0
+    smin = smin_l if smin_l < smin_u else smin_u
     if smin < MIN_SINGULAR_VALUE:
-        _raise_singular(emin_l <= emin_u, smin, 0)
+        _raise_singular(smin_l <= smin_u, smin, 0)
     fl = _solve3(ux, uy, uz, FGx, FGy, FGz)
     fu = _solve3(ax_, ay_, az_, MHx, MHy, MHz)
     f0, f1, f2 = fl
@@ -739,15 +771,16 @@ def _batch_chunk(model, k, arrays, out, offset):
     ayu = qjz * uxu - qjx * uzu
     azu = qjx * uyu - qjy * uxu
     # conditioning of the normalised blocks; a singular pose is refused before solving
-    emax_l, emin_l = _sym3_extreme_eigs_array(*_gram(uxl, uyl, uzl, 1.0))
-    emax_u, emin_u = _sym3_extreme_eigs_array(*_gram(axu, ayu, azu,
-                                                     1.0 / (model.r * model.r)))
-    emin = np.minimum(emin_l, emin_u)
-    smin = np.sqrt(np.maximum(emin, 0.0))
+    emax_l, *rest = _block_spectrum(np.sqrt, _sym3_extreme_eigs_array, uxl, uyl, uzl, 1.0)
+    smin_l = _smallest_singular_array(emax_l, *rest)
+    emax_u, *rest = _block_spectrum(np.sqrt, _sym3_extreme_eigs_array, axu, ayu, azu,
+                                    1.0 / (model.r * model.r))
+    smin_u = _smallest_singular_array(emax_u, *rest)
+    smin = np.minimum(smin_l, smin_u)
     bad = smin < MIN_SINGULAR_VALUE
     if bad.any():
         i = int(np.argmax(bad))
-        _raise_singular(bool(emin_l[i] <= emin_u[i]), float(smin[i]), offset + i)
+        _raise_singular(bool(smin_l[i] <= smin_u[i]), float(smin[i]), offset + i)
     for col0, f in ((0, _solve3(uxl, uyl, uzl, FGx, FGy, FGz)),
                     (3, _solve3(axu, ayu, azu, MHx, MHy, MHz))):
         for j in range(3):
