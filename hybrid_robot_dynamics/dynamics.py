@@ -595,8 +595,10 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
                         tau)
 
 
-_CLOSED_FORM_R = 0.99
-"""|r| below this: the closed form's eigenvalues are accurate (error growth < 1/sqrt(1-r^2))."""
+_CLOSED_FORM_R = 1.0 - 1e-6
+"""|r| below this: the closed form's eigenvalues are accurate to about 1e-13 of their spread
+(the error of r, a few eps, grows by 1/sqrt(1 - r^2) <= 710 through acos); above it two
+eigenvalues nearly coincide and :func:`_sym3_refine` takes over."""
 
 
 def _sym3_extreme_eigs_float(a11, a22, a33, a12, a13, a23):
