@@ -299,6 +299,17 @@ def wrench_stamped_encoder(frame_id: str = '') -> tuple[RowEncoder, dict]:
     return enc, paths
 
 
+def header_stamps_ns(rows: np.ndarray, lay: Layout) -> np.ndarray:
+    """``header.stamp`` of rows of one layout, as int64 nanoseconds."""
+    sec = gather(rows, lay, [('header', 'stamp', 'sec')], '<i4')[:, 0].astype(np.int64)
+    return sec * 1_000_000_000 + gather(rows, lay, [('header', 'stamp', 'nanosec')], '<u4')[:, 0]
+
+
+def stamp_ns(stamp) -> int:
+    """A ``builtin_interfaces/Time`` (anything with ``sec`` and ``nanosec``) in nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def decode_wrench_stamped(arrays) -> dict[str, Any]:
     """Stamps (ns), frame ids and wrenches (N, 6: force x, y, z, torque x, y, z) of
     WrenchStamped messages; rclpy per message for those that fit no layout."""
@@ -311,15 +322,13 @@ def decode_wrench_stamped(arrays) -> dict[str, Any]:
         layouts, fallback = group_layouts(rows, WRENCH_STAMPED)
         for lay, mask in layouts:
             r = rows[mask]
-            sec = gather(r, lay, [('header', 'stamp', 'sec')], '<i4')[:, 0].astype(np.int64)
-            nsec = gather(r, lay, [('header', 'stamp', 'nanosec')], '<u4')[:, 0]
-            stamp[idx[mask]] = sec * 1_000_000_000 + nsec
+            stamp[idx[mask]] = header_stamps_ns(r, lay)
             wrench[idx[mask]] = gather(r, lay, WRENCH_LEAVES)
             for j in idx[mask]:
                 frame[j] = lay.strings[('header', 'frame_id')]
         for j in idx[fallback]:
             msg = deserialize_rclpy(arrays.data(int(j)), 'geometry_msgs/msg/WrenchStamped')
-            stamp[j] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp[j] = stamp_ns(msg.header.stamp)
             frame[j] = msg.header.frame_id
             f, t = msg.wrench.force, msg.wrench.torque
             wrench[j] = (f.x, f.y, f.z, t.x, t.y, t.z)
@@ -359,9 +368,7 @@ def decode_joint_states(arrays) -> dict[str, Any]:
         layouts, fallback = group_layouts(rows, JOINT_STATE)
         for lay, mask in layouts:
             r = rows[mask]
-            sec = gather(r, lay, [('header', 'stamp', 'sec')], '<i4')[:, 0].astype(np.int64)
-            nsec = gather(r, lay, [('header', 'stamp', 'nanosec')], '<u4')[:, 0]
-            stamp[idx[mask]] = sec * 1_000_000_000 + nsec
+            stamp[idx[mask]] = header_stamps_ns(r, lay)
             k = lay.counts[('name',)]
             nm = tuple(lay.strings[('name', i)] for i in range(k))
             for f in fields:
@@ -374,7 +381,7 @@ def decode_joint_states(arrays) -> dict[str, Any]:
                 names[j] = nm
         for j in idx[fallback]:
             msg = deserialize_rclpy(arrays.data(int(j)), 'sensor_msgs/msg/JointState')
-            stamp[j] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp[j] = stamp_ns(msg.header.stamp)
             names[j] = tuple(msg.name)
             for f in fields:
                 fields[f][j] = np.array(getattr(msg, f), dtype=float)

@@ -76,9 +76,7 @@ class _Group:
 def _group_from_layout(lay: cdr.Layout, rows: np.ndarray, positions: np.ndarray) -> _Group:
     names = tuple(lay.strings[('joint_names', i)] for i in range(lay.counts[('joint_names',)]))
     n_points = lay.counts[('points',)]
-    sec = cdr.gather(rows, lay, [('header', 'stamp', 'sec')], '<i4')[:, 0].astype(np.int64)
-    nsec = cdr.gather(rows, lay, [('header', 'stamp', 'nanosec')], '<u4')[:, 0]
-    stamp = sec * 1_000_000_000 + nsec
+    stamp = cdr.header_stamps_ns(rows, lay)
     g = _Group(positions, lay.strings[('header', 'frame_id')], names, n_points, stamp,
                None, None, None)
     if n_points == 0:
@@ -101,8 +99,7 @@ def _group_from_layout(lay: cdr.Layout, rows: np.ndarray, positions: np.ndarray)
 
 
 def _group_from_message(msg, position: int) -> _Group:
-    stamp = np.array([msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec],
-                     dtype=np.int64)
+    stamp = np.array([cdr.stamp_ns(msg.header.stamp)], dtype=np.int64)
     g = _Group(np.array([position]), msg.header.frame_id, tuple(msg.joint_names),
                len(msg.points), stamp, None, None, None)
     if not msg.points:
@@ -231,8 +228,7 @@ def _from_message(msg, position: int, base_frame: str, h: float):
             conversions.setpoint_state(msg, base_frame, h)
     except HybridRobotError as err:
         return None, _err_text(err)
-    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-    return (position, stamp, sample), None
+    return (position, cdr.stamp_ns(msg.header.stamp), sample), None
 
 
 def _err_text(err: HybridRobotError) -> str:
