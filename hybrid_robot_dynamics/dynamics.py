@@ -234,24 +234,29 @@ def _leg_loads(sqrt, k, axis, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
 
 def _leg_axes(model: RobotModel) -> tuple:
     """Per leg: None where the first U-joint axis is z, else its (kx, ky, kz) (cached)."""
-    axes = model.__dict__.get('_kernel_axes')
-    if axes is None:
-        axes = tuple(None if a == (0.0, 0.0, 1.0) else a for a in model.first_axes_list)
-        object.__setattr__(model, '_kernel_axes', axes)  # a derived cache, not a change
-    return axes
+    return _kernel_axes(model)[0]
 
 
 def _group_axes(model: RobotModel) -> tuple:
     """The batch kernel's axis argument for legs A-C and D-F: None when all three are z,
-    else three (3, 1) columns."""
-    out = []
-    for legs in (slice(0, 3), slice(3, 6)):
-        if all(a is None for a in _leg_axes(model)[legs]):
-            out.append(None)
-        else:
-            fa = model.first_axes[legs]
-            out.append((fa[:, 0:1], fa[:, 1:2], fa[:, 2:3]))
-    return tuple(out)
+    else three (3, 1) columns (cached)."""
+    return _kernel_axes(model)[1]
+
+
+def _kernel_axes(model: RobotModel) -> tuple:
+    cached = model.__dict__.get('_kernel_axes')
+    if cached is None:
+        per_leg = tuple(None if a == (0.0, 0.0, 1.0) else a for a in model.first_axes_list)
+        groups = []
+        for legs in (slice(0, 3), slice(3, 6)):
+            if all(a is None for a in per_leg[legs]):
+                groups.append(None)
+            else:
+                fa = model.first_axes[legs]
+                groups.append((fa[:, 0:1], fa[:, 1:2], fa[:, 2:3]))
+        cached = (per_leg, tuple(groups))
+        object.__setattr__(model, '_kernel_axes', cached)  # a derived cache, not a change
+    return cached
 
 
 def _sym3_closed_form(ops, a11, a22, a33, a12, a13, a23):

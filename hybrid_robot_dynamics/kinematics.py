@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import LEG_NAMES, RobotModel
+from .model import RobotModel
 
 VERTICAL_TOL = 1e-6
 """A leg whose axis has a horizontal part smaller than this (sin of its angle to the vertical)
@@ -166,8 +166,3 @@ def normalized_singular_values(model: RobotModel, J_twist: np.ndarray) -> np.nda
     Jn = np.array(J_twist, dtype=float)
     Jn[..., 3:] /= model.r
     return np.linalg.svd(Jn, compute_uv=False)
-
-
-def leg_name(k: int) -> str:
-    """'A'..'F' for leg index 0..5."""
-    return LEG_NAMES[k]
