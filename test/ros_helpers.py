@@ -425,3 +425,19 @@ def attach_parameter_client(link: Link):
     assert link.client.wait_for_services(timeout_sec=START_TIMEOUT_S), \
         'parameter services of /inverse_dynamics not available'
     return link.client
+
+
+def restore_defaults(link: Link, node_parameters: bool = False) -> None:
+    """Set the declared defaults of every model parameter (and, with ``node_parameters``, of
+    every writable node parameter) in one atomic set; ``link.model`` back to the default."""
+    from rclpy.parameter import Parameter
+
+    from hybrid_robot_dynamics.params import NODE_PARAMETERS, defaults
+
+    values = defaults()
+    if node_parameters:
+        values.update({p.name: p.default for p in NODE_PARAMETERS if not p.read_only})
+    res = link.side.call(link.client.set_parameters_atomically(
+        [Parameter(n, value=v) for n, v in values.items()]), what='restoring defaults')
+    assert res.result.successful, res.result.reason
+    link.model = MODEL

@@ -20,7 +20,6 @@ from rclpy.parameter import Parameter
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics, inverse_dynamics_one, scenario_state
 from hybrid_robot_dynamics.limits import check_limits, check_limits_one, clamp_forces
-from hybrid_robot_dynamics.params import NODE_PARAMETERS, defaults
 from hybrid_robot_dynamics.ros import conversions as conv
 from ros_helpers import MODEL, SAMPLES, TIMES, WAIT_S, close, diag_value
 
@@ -39,12 +38,7 @@ def link():
 @pytest.fixture(autouse=True)
 def restore(link):
     yield
-    node = {n: v for n, v in defaults(NODE_PARAMETERS).items() if n != 'base_frame'}
-    values = {**defaults(), **node}  # base_frame is read-only
-    res = link.side.call(link.client.set_parameters_atomically(
-        [Parameter(n, value=v) for n, v in values.items()]), what='restoring defaults')
-    assert res.result.successful, res.result.reason
-    link.model = MODEL
+    rh.restore_defaults(link, node_parameters=True)  # base_frame is read-only: not set
 
 
 def set_params(link, **values):

@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 import ros_helpers as rh
 from hybrid_robot_dynamics import build_model, inverse_dynamics_one
 from hybrid_robot_dynamics.params import (MODEL_PARAMETER_NAMES, MODEL_PARAMETERS,
-                                          NODE_PARAMETERS, defaults, flatten_params_yaml)
+                                          NODE_PARAMETERS, flatten_params_yaml)
 from ros_helpers import MODEL, SAMPLES, close
 
 K = 4  # the sample used for force checks
@@ -30,10 +30,7 @@ def link():
 def restore(link):
     """Every test starts and ends with the declared defaults (the params file's values)."""
     yield
-    res = link.side.call(link.client.set_parameters_atomically(
-        [Parameter(n, value=v) for n, v in defaults().items()]), what='restoring defaults')
-    assert res.result.successful, res.result.reason
-    link.model = MODEL
+    rh.restore_defaults(link)
 
 
 def forces(link):
