@@ -202,13 +202,7 @@ class InverseDynamicsNode(Node):
             except HybridRobotError as err:
                 raise message_error(err, lo, up) from err
             check_result(res)
-            violation = None
-            if self._limited(model):
-                violation = check_limits_one(model, res)
-                if violation is not None:
-                    if self._on_violation == 'reject':
-                        raise LimitError(violation)
-                    res = clamped_result(res, clamp_forces(model, res.force))
+            res, violation = self._within_limits(model, res)
         except HybridRobotError as err:
             self._reject(err)
             return
@@ -229,6 +223,19 @@ class InverseDynamicsNode(Node):
         base = self._base_frame
         self._pub_states.publish(fill_joint_state(self._states_msg, stamp, base, res))
         self._pub_lock.publish(fill_lock_torque(self._lock_msg, stamp, base, res.lock_torque))
+
+    def _within_limits(self, model, res):
+        """``(res, violation)`` after the limits of one sample: unchanged and None when no
+        limit is set or none is broken; under ``limits.on_violation: clamp`` the forces
+        clamped and the violation; under ``reject`` a :class:`LimitError`."""
+        if not self._limited(model):
+            return res, None
+        violation = check_limits_one(model, res)
+        if violation is None:
+            return res, None
+        if self._on_violation == 'reject':
+            raise LimitError(violation)
+        return clamped_result(res, clamp_forces(model, res.force)), violation
 
     def _limited(self, model) -> bool:
         """Whether ``model`` has any limit enabled (cached per model object)."""
@@ -346,14 +353,12 @@ class InverseDynamicsNode(Node):
         try:
             res = inverse_dynamics_one(model, G, _ZERO3, _ZERO3, q, _ZERO3, _ZERO3)
             check_result(res)
-            if self._limited(model):
-                violation = check_limits_one(model, res)
-                if violation is not None:
-                    self._violation = violation
-                    if self._on_violation == 'reject':
-                        raise LimitError(violation)
-                    res = clamped_result(res, clamp_forces(model, res.force))
+            res, violation = self._within_limits(model, res)
+            if violation is not None:
+                self._violation = violation
         except HybridRobotError as err:
+            if isinstance(err, LimitError):
+                self._violation = err.violation
             if self._hold_error is None:
                 self._mark_diagnostics()
             self._hold_error = str(err)
