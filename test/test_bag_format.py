@@ -11,7 +11,8 @@ from mcap.reader import make_reader
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray, String
 
-from hybrid_robot_dynamics.bag import msgdefs, setpoint
+from hybrid_robot_dynamics import msgtypes as msgdefs
+from hybrid_robot_dynamics.bag import setpoint
 from hybrid_robot_dynamics.bag.reader import BagReader
 from hybrid_robot_dynamics.bag.writer import BagWriter
 from trajectory_msgs.msg import MultiDOFJointTrajectory

@@ -2,7 +2,7 @@
 
 Layers (imports go one way): :mod:`.errors`; :mod:`.layout` (``metadata.yaml``, QoS
 dictionaries); :mod:`.writer` / :mod:`.reader` (MCAP records, chunks, summary; no rclpy);
-:mod:`.msgdefs` (``ros2msg`` schema text and type hashes from the installed ``.msg`` files);
+:mod:`..msgtypes` (checked type names, ``ros2msg`` schema text and type hashes from the installed ``.msg`` files);
 :mod:`.cdr` (batch numpy CDR codec of the fixed layouts, rclpy per message as the fallback);
 :mod:`.setpoint` (setpoint messages -> :class:`~hybrid_robot_dynamics.PlatformState`);
 then the verbs :mod:`.process` and :mod:`.info` (no DDS) and :mod:`.record` and :mod:`.play`

@@ -229,7 +229,7 @@ def deserialize_rclpy(data: bytes, type_name: str) -> Any:
     """One message through rclpy (the reference decoder and the fallback)."""
     from rclpy.serialization import deserialize_message
 
-    from .msgdefs import message_class
+    from ..msgtypes import message_class
     return deserialize_message(data, message_class(type_name))
 
 

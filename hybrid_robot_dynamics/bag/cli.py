@@ -11,7 +11,11 @@ from __future__ import annotations
 import sys
 from typing import Sequence
 
+from ..msgtypes import MessageTypeError
 from .errors import BagError
+
+ERRORS = (BagError, MessageTypeError)
+"""What the verbs turn into one line on stderr and exit status 2."""
 
 
 def _cli_error(err: Exception):
@@ -26,7 +30,7 @@ def _record(args) -> int:
                                  max_messages=args.max_messages,
                                  flush_interval_s=args.flush_interval,
                                  compression=args.compression, stderr=sys.stderr)
-    except BagError as err:
+    except ERRORS as err:
         raise _cli_error(err) from err
 
 
@@ -37,7 +41,7 @@ def _play(args) -> int:
         return play.run_play(args.bag, rate=args.rate, loop=args.loop, topics=args.topics,
                              remaps=remaps, wait_for_subscribers_s=args.wait_for_subscribers,
                              min_subscribers=args.min_subscribers, stderr=sys.stderr)
-    except BagError as err:
+    except ERRORS as err:
         raise _cli_error(err) from err
 
 
@@ -83,7 +87,7 @@ def _process(args) -> int:
                                   setpoint_topic=args.setpoint_topic, csv=args.csv,
                                   base_frame=base_frame, stderr=sys.stderr,
                                   on_violation=node.get('limits.on_violation', 'reject'))
-    except BagError as err:
+    except ERRORS as err:
         raise _cli_error(err) from err
     lines = rep.summary().splitlines()
     print(lines[0])
@@ -101,7 +105,7 @@ def _info(args) -> int:
     from . import info
     try:
         print(info.info_text(args.bag))
-    except BagError as err:
+    except ERRORS as err:
         raise _cli_error(err) from err
     return 0
 

@@ -26,7 +26,3 @@ class BagFormatError(BagError):
 
 class TopicError(BagError):
     """A topic is missing from the bag, or has another type than the one asked for."""
-
-
-class MessageDefinitionError(BagError):
-    """No ``.msg`` definition, no Python message class or no type hash for a message type."""

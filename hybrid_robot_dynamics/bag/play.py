@@ -15,7 +15,7 @@ import sys
 import time
 from typing import Sequence, TextIO
 
-from . import msgdefs
+from .. import msgtypes as msgdefs
 from .errors import BagError, TopicError
 from .reader import BagReader
 

@@ -17,7 +17,8 @@ import sys
 import time
 from typing import Sequence, TextIO
 
-from . import layout, msgdefs
+from .. import msgtypes as msgdefs
+from . import layout
 from .writer import BagWriter
 
 SUBSCRIPTION_DEPTH = 1000

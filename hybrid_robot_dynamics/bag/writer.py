@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import layout, msgdefs
+from .. import msgtypes as msgdefs
+from . import layout
 from .errors import BagExistsError, BagError
 
 MAGIC = b'\x89MCAP0\r\n'
