@@ -159,8 +159,17 @@ def spec(name: str) -> ParamSpec:
     try:
         return _SPECS[name]
     except KeyError:
-        raise ParameterError(name, None, 'unknown parameter; known: '
-                             + ', '.join(sorted(_SPECS))) from None
+        raise ParameterError(name, None, unknown_reason(name, _SPECS)) from None
+
+
+def unknown_reason(name: str, known: Iterable[str]) -> str:
+    """The reason for an unknown parameter name: the closest declared name, then all."""
+    import difflib
+
+    known = sorted(known)
+    close = difflib.get_close_matches(str(name)[:200], known, n=1, cutoff=0.6)
+    hint = f'did you mean {close[0]!r}? ' if close else ''
+    return f'unknown parameter; {hint}declared: ' + ', '.join(known)
 
 
 def defaults(table: Iterable[ParamSpec] = MODEL_PARAMETERS) -> dict[str, Any]:
