@@ -10,8 +10,8 @@ network is hostile input. It is accepted only when
    starts with an upper-case letter and holds only letters and digits;
 2. the package is registered in the ament index of an install prefix on
    ``AMENT_PREFIX_PATH`` (``<prefix>/share/ament_index/resource_index/packages/<pkg>``; only
-   absolute prefixes count, then ``sys.prefix``, where the PyPI wheels install), and its ``<prefix>/share/<pkg>/<kind>/<Type>.<kind>`` file exists
-   there.
+   absolute prefixes count, then ``sys.prefix``, where the PyPI wheels install), and its
+   ``<prefix>/share/<pkg>/<kind>/<Type>.<kind>`` file exists there.
 
 :func:`message_class` then loads the generated Python package from that same prefix's
 ``lib/python3.X/site-packages`` (or ``dist-packages``), never from the current directory or
