@@ -1,6 +1,6 @@
 """Inverse dynamics: platform motion in; actuator displacements, velocities, forces and powers out.
 
-Method (MODEL.md "Inverse dynamics"): virtual power with the generalized speeds
+Method (doc/model.md, "Inverse dynamics"): virtual power with the generalized speeds
 (G_dot, omega). For every body the inertia-plus-gravity load (m (a_c - g), I_c eps +
 omega x I_c omega) is paired with its partial velocities; actuator force f_k (> 0 pushes the
 leg longer) pairs with lambda_dot_k. The result is J_twist^T f = F with J_twist block diagonal
@@ -22,9 +22,14 @@ Leg model (per leg, given S1, S4 and their motion): u = (S4 - S1)/L, the leg fra
 with omega_leg = u x u_dot + u_z phi_dot u, phi the azimuth of u (the cross turns about z with
 phi_dot). The cross is a point mass m1 at S1 with inertia J1_zz about z.
 
-One kernel (:func:`_leg_loads`) implements the per-leg formulas on plain components; it is
-called with Python floats for one sample (:func:`inverse_dynamics_one`, the node's path) and
-with numpy arrays for a batch (:func:`inverse_dynamics`), so both paths run the same algebra.
+One assembly (:func:`_assemble`: state checks, the legs' loads from the per-leg kernel
+:func:`_leg_loads`, workspace checks, the two balances, conditioning and the singularity check,
+the two solves, tau_lock, the output check) is written once on plain components. It runs on
+Python floats for one sample (:func:`inverse_dynamics_one`, the node's path) and on numpy rows
+for a batch (:func:`inverse_dynamics_status`, :func:`inverse_dynamics`), so both paths run the
+same algebra and the same checks in the same order. The one-sample path raises the first
+failed check as a :class:`HybridRobotError`; the batch gives every sample a status
+(:class:`DynamicsStatus`) whose error for a bad sample is that same error.
 
 Units: m, m/s, m/s^2, rad/s, rad/s^2, N, W. Arrays: sample axis N first, legs axis of 6 in the
 order A..F, 3-vectors in the base frame, quaternions (x, y, z, w).
@@ -33,12 +38,12 @@ order A..F, 3-vectors in the base frame, quaternions (x, y, z, w).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from .errors import SingularConfigurationError, StateError, WorkspaceError
+from .errors import HybridRobotError, SingularConfigurationError, StateError, WorkspaceError
 from .kinematics import VERTICAL_TOL
 from .model import LEG_NAMES, RobotModel
 
@@ -118,21 +123,6 @@ class SampleResult(NamedTuple):
     min_singular_value: float
     condition: float
     lock_torque: float
-
-
-# ---------------------------------------------------------------------------------------------
-# The per-leg kernel: generic over Python floats and numpy arrays.
-
-def _leg_constants(model: RobotModel) -> tuple:
-    """The kernel's constants of a model, computed once per model (cached on it)."""
-    k = model.__dict__.get('_kernel_constants')
-    if k is None:
-        Au, An, Aw = model.leg_inertia_unw
-        gx, gy, gz = model.gravity
-        k = (model.m1, model.m2, model.m3, Au, An, Aw, model.cross_inertia_z, gx, gy, gz,
-             model.l2 / 2, model.l3 / 2)
-        object.__setattr__(model, '_kernel_constants', k)  # a derived cache, not a change
-    return k
 
 
 def _leg_loads(sqrt, k, axis, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
@@ -231,32 +221,6 @@ def _leg_loads(sqrt, k, axis, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
     Wz = Wu * uz + Wn * nz + Ww * wz
     return L, Ld, ux, uy, uz, Wx, Wy, Wz, Tx, Ty, Tz, rho
 
-
-def _leg_axes(model: RobotModel) -> tuple:
-    """Per leg: None where the first U-joint axis is z, else its (kx, ky, kz) (cached)."""
-    return _kernel_axes(model)[0]
-
-
-def _group_axes(model: RobotModel) -> tuple:
-    """The batch kernel's axis argument for legs A-C and D-F: None when all three are z,
-    else three (3, 1) columns (cached)."""
-    return _kernel_axes(model)[1]
-
-
-def _kernel_axes(model: RobotModel) -> tuple:
-    cached = model.__dict__.get('_kernel_axes')
-    if cached is None:
-        per_leg = tuple(None if a == (0.0, 0.0, 1.0) else a for a in model.first_axes_list)
-        groups = []
-        for legs in (slice(0, 3), slice(3, 6)):
-            if all(a is None for a in per_leg[legs]):
-                groups.append(None)
-            else:
-                fa = model.first_axes[legs]
-                groups.append((fa[:, 0:1], fa[:, 1:2], fa[:, 2:3]))
-        cached = (per_leg, tuple(groups))
-        object.__setattr__(model, '_kernel_axes', cached)  # a derived cache, not a change
-    return cached
 
 
 def _sym3_closed_form(ops, a11, a22, a33, a12, a13, a23):
@@ -453,152 +417,6 @@ def _gram(cx, cy, cz, scale):
             scale * (x0 * x2 + y0 * y2 + z0 * z2), scale * (x1 * x2 + y1 * y2 + z1 * z2))
 
 
-# ---------------------------------------------------------------------------------------------
-# One sample (the node's path): Python floats only.
-
-def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
-                         velocity: Sequence[float], acceleration: Sequence[float],
-                         quaternion: Sequence[float], angular_velocity: Sequence[float],
-                         angular_acceleration: Sequence[float]) -> SampleResult:
-    """Inverse dynamics of one sample. Arguments as in :class:`PlatformState` without the
-    sample axis (3-sequences; the quaternion (x, y, z, w)). Equal to
-    :func:`inverse_dynamics` on the same sample to round-off.
-
-    Raises :class:`StateError`, :class:`WorkspaceError` or
-    :class:`SingularConfigurationError` (sample index 0) naming the field and the leg.
-    """
-    fields = (position, velocity, acceleration, angular_velocity, angular_acceleration)
-    try:
-        Gx, Gy, Gz = map(float, position)
-        vGx, vGy, vGz = map(float, velocity)
-        aGx, aGy, aGz = map(float, acceleration)
-        qx, qy, qz, qw = map(float, quaternion)
-        wx, wy, wz = map(float, angular_velocity)
-        ex, ey, ez = map(float, angular_acceleration)
-    except (TypeError, ValueError):
-        _raise_shape_error_one(fields, quaternion)
-        raise  # pragma: no cover - _raise_shape_error_one always raises
-    # one sum is finite exactly when every term is (an overflow to inf is caught as well)
-    if not math.isfinite(Gx + Gy + Gz + vGx + vGy + vGz + aGx + aGy + aGz + qx + qy + qz + qw
-                         + wx + wy + wz + ex + ey + ez):
-        _raise_not_finite_one(((Gx, Gy, Gz), (vGx, vGy, vGz), (aGx, aGy, aGz),
-                               (qx, qy, qz, qw), (wx, wy, wz), (ex, ey, ez)))
-    qn = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    if abs(qn - 1.0) > QUATERNION_NORM_TOL:
-        raise StateError('quaternion', [qx, qy, qz, qw],
-                         f'not a unit quaternion (norm {qn:.9g})', sample=0)
-    qx /= qn
-    qy /= qn
-    qz /= qn
-    qw /= qn
-    Q = _quaternion_matrix(qx, qy, qz, qw)
-
-    k = _leg_constants(model)
-    sqrt = math.sqrt
-    b = model.base_offsets_list
-    p = model.platform_offsets_list
-    h = model.h
-    L0 = model.L0
-    lo, hi = model.stroke_min, model.stroke_max
-    lam = [0.0] * 6
-    vel = [0.0] * 6
-    ux = [0.0] * 3
-    uy = [0.0] * 3
-    uz = [0.0] * 3
-    # translation load on G: both platforms
-    mp = model.mp_lower + model.mp_upper
-    gx, gy, gz = model.gravity
-    FGx = mp * (aGx - gx)
-    FGy = mp * (aGy - gy)
-    FGz = mp * (aGz - gz)
-    MHx = MHy = MHz = 0.0
-    ax_ = [0.0] * 3
-    ay_ = [0.0] * 3
-    az_ = [0.0] * 3
-    # lock moment: F_psi and d lambda / d psi (a yaw psi of the lower platform about the
-    # vertical through G turns the lower legs' S4 and the upper legs' S1)
-    Fpsi = 0.0
-    dpsi = [0.0] * 6
-    axes = _leg_axes(model)
-    for i in range(6):
-        px, py, _ = p[i]
-        bx0, by0, _ = b[i]
-        axis = axes[i]
-        if i < 3:
-            dx = Gx + px - bx0
-            dy = Gy + py - by0
-            dz = Gz
-            r = _leg_loads(sqrt, k, axis, dx, dy, dz, vGx, vGy, vGz, aGx, aGy, aGz,
-                           0.0, 0.0, 0.0)
-        else:
-            qjx, qjy, qjz, vx, vy, vz, ddx, ddy, ddz = _upper_leg_motion(
-                Q, px, py, wx, wy, wz, ex, ey, ez)
-            r = _leg_loads(sqrt, k, axis, qjx - bx0, qjy - by0, h + qjz, vx, vy, vz,
-                           ddx, ddy, ddz, aGx, aGy, aGz)
-        L, Ld, u_x, u_y, u_z, Wx, Wy, Wz, Tx, Ty, Tz, rho = r
-        lam_i = L - L0
-        if not lo <= lam_i <= hi:
-            _raise_stroke(i, lam_i, lo, hi, 0)
-        if rho < VERTICAL_TOL:
-            _raise_vertical(i, rho, 0)
-        lam[i] = lam_i
-        vel[i] = Ld
-        if i < 3:
-            ux[i] = u_x
-            uy[i] = u_y
-            uz[i] = u_z
-            FGx += Wx
-            FGy += Wy
-            FGz += Wz
-            Fpsi += Wy * px - Wx * py
-            dpsi[i] = u_y * px - u_x * py
-        else:
-            FGx += Tx
-            FGy += Ty
-            FGz += Tz
-            MHx += qjy * Wz - qjz * Wy
-            MHy += qjz * Wx - qjx * Wz
-            MHz += qjx * Wy - qjy * Wx
-            Fpsi += (Ty - Wy) * bx0 - (Tx - Wx) * by0
-            dpsi[i] = u_x * by0 - u_y * bx0
-            j = i - 3
-            ax_[j] = qjy * u_z - qjz * u_y
-            ay_[j] = qjz * u_x - qjx * u_z
-            az_[j] = qjx * u_y - qjy * u_x
-    Mx, My, Mz = _platform_moment(Q, model.platform_inertia, wx, wy, wz, ex, ey, ez)
-    MHx += Mx
-    MHy += My
-    MHz += Mz
-
-    # conditioning of the normalised blocks; a singular pose is refused before solving
-    emax_l, *rest = _block_spectrum(math.sqrt, _sym3_extreme_eigs_float, ux, uy, uz, 1.0)
-    smin_l = _smallest_singular_float(emax_l, *rest)
-    emax_u, *rest = _block_spectrum(math.sqrt, _sym3_extreme_eigs_float, ax_, ay_, az_,
-                                    1.0 / (model.r * model.r))
-    smin_u = _smallest_singular_float(emax_u, *rest)
-    emax = emax_l if emax_l > emax_u else emax_u
-    smin = smin_l if smin_l < smin_u else smin_u
-    if smin < MIN_SINGULAR_VALUE:
-        _raise_singular(smin_l <= smin_u, smin, 0)
-    fl = _solve3(ux, uy, uz, FGx, FGy, FGz)
-    fu = _solve3(ax_, ay_, az_, MHx, MHy, MHz)
-    f0, f1, f2 = fl
-    f3, f4, f5 = fu
-    v0, v1, v2, v3, v4, v5 = vel
-    if model.lower_yaw_free:
-        tau = Fpsi - (f0 * dpsi[0] + f1 * dpsi[1] + f2 * dpsi[2] + f3 * dpsi[3]
-                      + f4 * dpsi[4] + f5 * dpsi[5])
-    else:
-        tau = 0.0
-    power = (f0 * v0, f1 * v1, f2 * v2, f3 * v3, f4 * v4, f5 * v5)
-    cond = math.sqrt(emax) / smin
-    if not math.isfinite(f0 + f1 + f2 + f3 + f4 + f5 + v0 + v1 + v2 + v3 + v4 + v5
-                         + power[0] + power[1] + power[2] + power[3] + power[4] + power[5]
-                         + tau + cond):
-        _raise_overflow(0)
-    return SampleResult(tuple(lam), tuple(vel), (f0, f1, f2, f3, f4, f5), power, smin, cond,
-                        tau)
-
 
 _CLOSED_FORM_R = 1.0 - 1e-6
 """|r| below this: the closed form's eigenvalues are accurate to about 1e-13 of their spread
@@ -625,38 +443,355 @@ def _sym3_extreme_eigs_array(a11, a22, a33, a12, a13, a23):
     return top, bottom
 
 
-def _raise_overflow(sample: int):
-    raise StateError('state', None, 'the velocities or accelerations are so large that the '
-                     'forces overflow to inf/NaN', sample=sample)
+
+# ---------------------------------------------------------------------------------------------
+# Per-sample statuses.
+
+OK = 0
+NOT_FINITE = 1
+"""A state field has a NaN or inf (``index``: the field, in :attr:`PlatformState.FIELDS`)."""
+NOT_UNIT_QUATERNION = 2
+"""The quaternion's norm is off by more than :data:`QUATERNION_NORM_TOL` (``value``: the norm)."""
+STROKE = 3
+"""A piston leaves its cylinder (``index``: the leg 0..5, ``value``: lambda)."""
+VERTICAL = 4
+"""A leg is vertical (``index``: the leg, ``value``: |z x u|)."""
+SINGULAR = 5
+"""The pose is singular (``index``: 0 legs A-C, 1 legs D-F; ``value``: sigma_min)."""
+OVERFLOW = 6
+"""The outputs are not finite (velocities or accelerations too large)."""
+
+STATUS_NAMES: tuple[str, ...] = ('ok', 'not_finite', 'not_unit_quaternion', 'stroke',
+                                 'vertical', 'singular', 'overflow')
+"""Names of the status codes (index = code). A sample gets the first of these it fails, in
+this order: the state (fields in order), then legs A..F (stroke, then vertical, per leg), then
+the singularity, then the outputs."""
 
 
-def _raise_stroke(leg: int, lam: float, lo: float, hi: float, sample: int):
-    raise WorkspaceError('position' if leg < 3 else 'quaternion', lam,
-                         f'actuator displacement lambda = {lam:.6g} m outside the stroke '
-                         f'[{lo:.6g}, {hi:.6g}] m: the piston leaves its cylinder',
-                         sample=sample, leg=LEG_NAMES[leg])
+class _Failed(Exception):
+    """One sample failed a check (the one-sample path; turned into a HybridRobotError)."""
+
+    def __init__(self, code, index, value):
+        super().__init__()
+        self.code = code
+        self.index = index
+        self.value = value
 
 
-def _raise_vertical(leg: int, rho: float, sample: int):
-    raise WorkspaceError('position' if leg < 3 else 'quaternion', rho,
-                         'leg axis is vertical (|z x u| below '
-                         f'{VERTICAL_TOL:g}): the U joint\'s second axis is undefined',
-                         sample=sample, leg=LEG_NAMES[leg])
+def _fail_first(bad, code, index, value):
+    """The one-sample path's check: the first failed check ends the sample."""
+    if bad:
+        raise _Failed(code, index, value)
 
 
-def _raise_singular(lower: bool, smin: float, sample: int):
-    raise SingularConfigurationError(
-        'position' if lower else 'quaternion', smin,
-        f'singular pose: the normalised actuator Jacobian of legs '
-        f'{"A, B, C" if lower else "D, E, F"} has smallest singular value {smin:.3g} '
-        f'(< {MIN_SINGULAR_VALUE:g})', sample=sample, leg='ABC' if lower else 'DEF')
+class FirstFailures:
+    """A batch's checks (the dynamics' here, the limits' in :mod:`.limits`): called as
+    ``check(bad, code, index, value[, bound])`` with ``bad`` (N,) for each check in order,
+    each sample keeps the first check it fails: ``code`` (N,) int8 (0 where none),
+    ``index``, ``value`` and ``bound`` (-1 / NaN where none)."""
+
+    def __init__(self, n: int):
+        self.code = np.zeros(n, dtype=np.int8)
+        self.index = np.full(n, -1, dtype=np.int8)
+        self.value = np.full(n, np.nan)
+        self.bound = np.full(n, np.nan)
+
+    def __call__(self, bad, code, index, value, bound=math.nan):
+        if not bad.any():
+            return False
+        new = bad & (self.code == 0)
+        self.code[new] = code
+        self.index[new] = np.broadcast_to(index, new.shape)[new]
+        self.value[new] = np.broadcast_to(value, new.shape)[new]
+        self.bound[new] = np.broadcast_to(bound, new.shape)[new]
+        return False
 
 
-def _raise_not_finite_one(values):
-    for name, vals in zip(PlatformState.FIELDS, values):
-        if not all(math.isfinite(v) for v in vals):
-            raise StateError(name, list(vals), 'not finite', sample=0)
-    raise StateError('state', values, 'too large: the sum of the values overflows', sample=0)
+def _status_error(model: RobotModel, code: int, index: int, value: float, sample: int,
+                  fields) -> Exception:
+    """The :class:`HybridRobotError` of a failed check. ``fields``: the sample's six state
+    fields as given (before the quaternion is normalised)."""
+    leg = None if not 0 <= index < 6 else LEG_NAMES[index]
+    if code == NOT_FINITE:
+        return StateError(PlatformState.FIELDS[index], list(fields[index]), 'not finite',
+                          sample=sample)
+    if code == NOT_UNIT_QUATERNION:
+        return StateError('quaternion', list(fields[3]),
+                          f'not a unit quaternion (norm {value:.9g})', sample=sample)
+    field_name = 'position' if index < 3 else 'quaternion'
+    if code == STROKE:
+        return WorkspaceError(field_name, value,
+                              f'actuator displacement lambda = {value:.6g} m outside the stroke '
+                              f'[{model.stroke_min:.6g}, {model.stroke_max:.6g}] m: the piston '
+                              'leaves its cylinder', sample=sample, leg=leg)
+    if code == VERTICAL:
+        return WorkspaceError(field_name, value, 'leg axis is vertical (|z x u| below '
+                              f'{VERTICAL_TOL:g}): the U joint\'s second axis is undefined',
+                              sample=sample, leg=leg)
+    if code == SINGULAR:
+        lower = index == 0
+        return SingularConfigurationError(
+            'position' if lower else 'quaternion', value,
+            f'singular pose: the normalised actuator Jacobian of legs '
+            f'{"A, B, C" if lower else "D, E, F"} has smallest singular value {value:.3g} '
+            f'(< {MIN_SINGULAR_VALUE:g})', sample=sample, leg='ABC' if lower else 'DEF')
+    return StateError('state', None, 'the velocities or accelerations are so large that the '
+                      'forces overflow to inf/NaN', sample=sample)
+
+
+@dataclass(frozen=True)
+class DynamicsStatus:
+    """Per-sample statuses of :func:`inverse_dynamics_status` for N samples.
+
+    ``code`` (N,) int8: 0 for ok, else the first check the sample fails (index into
+    :data:`STATUS_NAMES`); ``index`` (N,) int8: the state field, the leg (0..5) or the block
+    (0 legs A-C, 1 legs D-F) the check names, -1 where ok; ``value`` (N,): the value it
+    judged (NaN where ok). :meth:`error` gives the same :class:`HybridRobotError` the
+    one-sample path raises for that sample, with the batch's sample index.
+    """
+
+    code: np.ndarray
+    index: np.ndarray
+    value: np.ndarray
+    model: RobotModel = field(repr=False)
+    fields: tuple = field(repr=False)
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(N,) bool: the sample's outputs are valid."""
+        return self.code == OK
+
+    def error(self, i: int) -> HybridRobotError | None:
+        """Sample ``i``'s error, or None if it is ok."""
+        c = int(self.code[i])
+        if c == OK:
+            return None
+        return _status_error(self.model, c, int(self.index[i]), float(self.value[i]), int(i),
+                             tuple(a[i].tolist() for a in self.fields))
+
+    def first_error(self) -> HybridRobotError | None:
+        """The error of the first bad sample, or None."""
+        bad = np.flatnonzero(self.code != OK)
+        return self.error(int(bad[0])) if bad.size else None
+
+    def errors(self) -> list[tuple[int, HybridRobotError]]:
+        """``[(i, error)]`` of every bad sample, in sample order."""
+        return [(int(i), self.error(int(i))) for i in np.flatnonzero(self.code != OK)]
+
+
+# ---------------------------------------------------------------------------------------------
+# The one assembly: loads -> checks -> balances -> solve -> tau_lock, on Python floats (one
+# sample) or on numpy rows (a batch chunk). The per-leg kernel runs on a group of three legs
+# at once in the batch form ((3, n) arrays) and on each leg in the float form; the assembly
+# then sees every quantity per leg, a float or a row (n,).
+
+class _Ops:
+    """The primitives the assembly needs, in one form (floats or arrays)."""
+
+    def __init__(self, *, form, sqrt, isfinite, lnot, all_, where, eigs, smallest, legs):
+        self.form = form
+        self.sqrt = sqrt
+        self.isfinite = isfinite
+        self.lnot = lnot
+        self.all = all_
+        self.where = where
+        self.eigs = eigs
+        self.smallest = smallest
+        self.legs = legs
+
+
+def _legs_float(leg, constants):
+    """Run ``leg`` on each of three legs' constants: its components per leg."""
+    a, b, c = constants
+    return leg(*a), leg(*b), leg(*c)
+
+
+def _legs_array(leg, constants):
+    """Run ``leg`` once on (3, 1) columns of constants, for all three legs at once: the
+    components per leg, as rows (n,) of the (3, n) results."""
+    return tuple(zip(*leg(*constants)))
+
+
+def _identity(x):
+    return x
+
+
+def _not(x):
+    return not x
+
+
+_FLOAT = _Ops(form=0, sqrt=math.sqrt, isfinite=math.isfinite, lnot=_not, all_=_identity,
+              where=_fwhere, eigs=_sym3_extreme_eigs_float, smallest=_smallest_singular_float,
+              legs=_legs_float)
+_ARRAY = _Ops(form=1, sqrt=np.sqrt, isfinite=np.isfinite, lnot=np.logical_not, all_=np.all,
+              where=np.where, eigs=_sym3_extreme_eigs_array, smallest=_smallest_singular_array,
+              legs=_legs_array)
+
+
+def _assemble(o: _Ops, model: RobotModel, check, Gx, Gy, Gz, vGx, vGy, vGz, aGx, aGy, aGz,
+              qx, qy, qz, qw, wx, wy, wz, ex, ey, ez):
+    """One pass of the inverse dynamics over one sample (floats) or a chunk (rows (n,)).
+
+    ``check(bad, code, index, value)`` is called for every check in the documented order
+    (:data:`STATUS_NAMES`); the one-sample path's ends the sample at the first failure, the
+    batch's records it per sample and goes on (the failed samples' outputs are then
+    meaningless). Returns (lambda, v, f, P) as 6-tuples and sigma_min, condition, tau_lock.
+    """
+    kc = model.kernel
+    sqrt = o.sqrt
+    isfinite = o.isfinite
+    lnot = o.lnot
+    # 1. the state: every value finite (one sum is finite when every term is, and a sum
+    # that overflows only sends us to the detailed check), the quaternion a unit one
+    if not o.all(isfinite(Gx + Gy + Gz + vGx + vGy + vGz + aGx + aGy + aGz + qx + qy + qz + qw
+                          + wx + wy + wz + ex + ey + ez)):
+        for f, comps in enumerate(((Gx, Gy, Gz), (vGx, vGy, vGz), (aGx, aGy, aGz),
+                                   (qx, qy, qz, qw), (wx, wy, wz), (ex, ey, ez))):
+            fin = isfinite(comps[0])
+            for c in comps[1:]:
+                fin = fin & isfinite(c)
+            check(lnot(fin), NOT_FINITE, f, 0.0)
+    qn = sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    check(abs(qn - 1.0) > QUATERNION_NORM_TOL, NOT_UNIT_QUATERNION, 3, qn)
+    qx = qx / qn
+    qy = qy / qn
+    qz = qz / qn
+    qw = qw / qn
+    Q = _quaternion_matrix(qx, qy, qz, qw)
+
+    # 2. the legs' loads
+    k = kc.leg
+    h = model.h
+
+    def lower_leg(cx, cy, axis):
+        return _leg_loads(sqrt, k, axis, Gx + cx, Gy + cy, Gz, vGx, vGy, vGz, aGx, aGy, aGz,
+                          0.0, 0.0, 0.0)
+
+    def upper_leg(px, py, bx, by, axis):
+        qjx, qjy, qjz, vx, vy, vz, ddx, ddy, ddz = _upper_leg_motion(
+            Q, px, py, wx, wy, wz, ex, ey, ez)
+        return _leg_loads(sqrt, k, axis, qjx - bx, qjy - by, h + qjz, vx, vy, vz, ddx, ddy,
+                          ddz, aGx, aGy, aGz) + (qjx, qjy, qjz)
+
+    if o.form:
+        lower_c, upper_c = kc.lower_array, kc.upper_array
+    else:
+        lower_c, upper_c = kc.lower_float, kc.upper_float
+    ((LA, vA, uxA, uyA, uzA, WxA, WyA, WzA, _, _, _, rA),
+     (LB, vB, uxB, uyB, uzB, WxB, WyB, WzB, _, _, _, rB),
+     (LC, vC, uxC, uyC, uzC, WxC, WyC, WzC, _, _, _, rC)) = o.legs(lower_leg, lower_c)
+    ((LD, vD, uxD, uyD, uzD, WxD, WyD, WzD, TxD, TyD, TzD, rD, qxD, qyD, qzD),
+     (LE, vE, uxE, uyE, uzE, WxE, WyE, WzE, TxE, TyE, TzE, rE, qxE, qyE, qzE),
+     (LF, vF, uxF, uyF, uzF, WxF, WyF, WzF, TxF, TyF, TzF, rF, qxF, qyF, qzF)
+     ) = o.legs(upper_leg, upper_c)
+
+    # 3. the workspace: every piston inside its cylinder, no leg vertical
+    L0 = model.L0
+    lo, hi = model.stroke_min, model.stroke_max
+    lam = (LA - L0, LB - L0, LC - L0, LD - L0, LE - L0, LF - L0)
+    lA, lB, lC, lD, lE, lF = lam
+    vt = VERTICAL_TOL
+    inside = ((lA >= lo) & (lA <= hi) & (rA >= vt) & (lB >= lo) & (lB <= hi) & (rB >= vt)
+              & (lC >= lo) & (lC <= hi) & (rC >= vt) & (lD >= lo) & (lD <= hi) & (rD >= vt)
+              & (lE >= lo) & (lE <= hi) & (rE >= vt) & (lF >= lo) & (lF <= hi) & (rF >= vt))
+    if not o.all(inside):
+        for i, (lam_i, rho_i) in enumerate(zip(lam, (rA, rB, rC, rD, rE, rF))):
+            check(lnot((lam_i >= lo) & (lam_i <= hi)), STROKE, i, lam_i)
+            check(lnot(rho_i >= vt), VERTICAL, i, rho_i)
+
+    # 4. the balances: translation of G (both platforms, every leg; all of an upper leg's
+    # load reaches G through the lower platform) and rotation about H (q x W of each upper
+    # leg, q = S4 - H, and the platform's own moment)
+    gx, gy, gz = model.gravity
+    mp = kc.platform_mass
+    FGx = mp * (aGx - gx) + (WxA + WxB + WxC) + (TxD + TxE + TxF)
+    FGy = mp * (aGy - gy) + (WyA + WyB + WyC) + (TyD + TyE + TyF)
+    FGz = mp * (aGz - gz) + (WzA + WzB + WzC) + (TzD + TzE + TzF)
+    Mx, My, Mz = _platform_moment(Q, model.platform_inertia, wx, wy, wz, ex, ey, ez)
+    MHx = Mx + ((qyD * WzD - qzD * WyD) + (qyE * WzE - qzE * WyE) + (qyF * WzF - qzF * WyF))
+    MHy = My + ((qzD * WxD - qxD * WzD) + (qzE * WxE - qxE * WzE) + (qzF * WxF - qxF * WzF))
+    MHz = Mz + ((qxD * WyD - qyD * WxD) + (qxE * WyE - qyE * WxE) + (qxF * WyF - qyF * WxF))
+    # the blocks' columns: u_i (legs A-C) and a_j = q_j x u_j (legs D-F)
+    ux = (uxA, uxB, uxC)
+    uy = (uyA, uyB, uyC)
+    uz = (uzA, uzB, uzC)
+    ax = (qyD * uzD - qzD * uyD, qyE * uzE - qzE * uyE, qyF * uzF - qzF * uyF)
+    ay = (qzD * uxD - qxD * uzD, qzE * uxE - qxE * uzE, qzF * uxF - qxF * uzF)
+    az = (qxD * uyD - qyD * uxD, qxE * uyE - qyE * uxE, qxF * uyF - qyF * uxF)
+
+    # 5. conditioning of the normalised blocks; a singular pose is refused before solving
+    emax_l, *rest = _block_spectrum(sqrt, o.eigs, ux, uy, uz, 1.0)
+    smin_l = o.smallest(emax_l, *rest)
+    emax_u, *rest = _block_spectrum(sqrt, o.eigs, ax, ay, az, kc.inv_r2)
+    smin_u = o.smallest(emax_u, *rest)
+    lower_worst = smin_l <= smin_u
+    smin = o.where(lower_worst, smin_l, smin_u)
+    check(lnot(smin >= MIN_SINGULAR_VALUE), SINGULAR, o.where(lower_worst, 0, 1), smin)
+
+    # 6. the solve, the powers
+    f0, f1, f2 = _solve3(ux, uy, uz, FGx, FGy, FGz)
+    f3, f4, f5 = _solve3(ax, ay, az, MHx, MHy, MHz)
+    P = (f0 * vA, f1 * vB, f2 * vC, f3 * vD, f4 * vE, f5 * vF)
+    cond = sqrt(o.where(emax_l > emax_u, emax_l, emax_u)) / smin
+
+    # 7. tau_lock = F_psi - sum_k f_k d lambda_k / d psi, psi a yaw of the lower platform
+    # about the vertical through G: it turns the lower legs' S4 (arm p = S4 - G) and the
+    # upper legs' S1 (arm b = S1 - G)
+    if model.lower_yaw_free:
+        (pAx, pAy), (pBx, pBy), (pCx, pCy) = kc.lower_arms
+        (bDx, bDy), (bEx, bEy), (bFx, bFy) = kc.upper_arms
+        tau = ((WyA * pAx - WxA * pAy - f0 * (uyA * pAx - uxA * pAy))
+               + (WyB * pBx - WxB * pBy - f1 * (uyB * pBx - uxB * pBy))
+               + (WyC * pCx - WxC * pCy - f2 * (uyC * pCx - uxC * pCy))
+               + ((TyD - WyD) * bDx - (TxD - WxD) * bDy - f3 * (uxD * bDy - uyD * bDx))
+               + ((TyE - WyE) * bEx - (TxE - WxE) * bEy - f4 * (uxE * bEy - uyE * bEx))
+               + ((TyF - WyF) * bFx - (TxF - WxF) * bFy - f5 * (uxF * bFy - uyF * bFx)))
+    else:
+        tau = 0.0
+
+    # 8. the outputs: six finite values each (one sum, as in step 1)
+    check(lnot(isfinite(f0 + f1 + f2 + f3 + f4 + f5 + vA + vB + vC + vD + vE + vF + P[0] + P[1]
+                        + P[2] + P[3] + P[4] + P[5] + tau + cond)), OVERFLOW, -1, 0.0)
+    return lam, (vA, vB, vC, vD, vE, vF), (f0, f1, f2, f3, f4, f5), P, smin, cond, tau
+
+
+# ---------------------------------------------------------------------------------------------
+# One sample (the node's path): Python floats only.
+
+def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
+                         velocity: Sequence[float], acceleration: Sequence[float],
+                         quaternion: Sequence[float], angular_velocity: Sequence[float],
+                         angular_acceleration: Sequence[float]) -> SampleResult:
+    """Inverse dynamics of one sample. Arguments as in :class:`PlatformState` without the
+    sample axis (3-sequences; the quaternion (x, y, z, w)). Equal to
+    :func:`inverse_dynamics` on the same sample to round-off (the same assembly).
+
+    Raises :class:`StateError`, :class:`WorkspaceError` or
+    :class:`SingularConfigurationError` (sample index 0) naming the field and the leg: the
+    error :meth:`DynamicsStatus.error` gives for this sample in a batch.
+    """
+    try:
+        Gx, Gy, Gz = map(float, position)
+        vGx, vGy, vGz = map(float, velocity)
+        aGx, aGy, aGz = map(float, acceleration)
+        qx, qy, qz, qw = map(float, quaternion)
+        wx, wy, wz = map(float, angular_velocity)
+        ex, ey, ez = map(float, angular_acceleration)
+    except (TypeError, ValueError):
+        _raise_shape_error_one((position, velocity, acceleration, angular_velocity,
+                                angular_acceleration), quaternion)
+        raise  # pragma: no cover - _raise_shape_error_one always raises
+    try:
+        lam, vel, force, power, smin, cond, tau = _assemble(
+            _FLOAT, model, _fail_first, Gx, Gy, Gz, vGx, vGy, vGz, aGx, aGy, aGz,
+            qx, qy, qz, qw, wx, wy, wz, ex, ey, ez)
+        return SampleResult(lam, vel, force, power, smin, cond, tau)
+    except _Failed as failed:
+        code, index, value = failed.code, failed.index, failed.value
+    # raised outside the handler: the error keeps no reference to the failed pass
+    raise _status_error(model, code, index, value, 0,
+                        ((Gx, Gy, Gz), (vGx, vGy, vGz), (aGx, aGy, aGz), (qx, qy, qz, qw),
+                         (wx, wy, wz), (ex, ey, ez)))
 
 
 def _raise_shape_error_one(fields, quaternion):
@@ -673,13 +808,14 @@ def _raise_shape_error_one(fields, quaternion):
     raise StateError('state', values, 'malformed state', sample=0)
 
 
+
+
 # ---------------------------------------------------------------------------------------------
 # Batch path.
 
-def validate_state(state: PlatformState) -> tuple[np.ndarray, ...]:
-    """Check shapes, finiteness and unit quaternions; return the six fields as float arrays
-    (quaternions divided by their norms). Raises :class:`StateError` naming the field and the
-    first bad sample."""
+def _state_arrays(state: PlatformState) -> tuple[np.ndarray, ...]:
+    """The six fields as float arrays of shapes (N, 3) / (N, 4); :class:`StateError` naming
+    the field for a non-numeric field, a wrong shape or a sample count unlike position's."""
     arrays = []
     n = None
     for name in PlatformState.FIELDS:
@@ -694,11 +830,20 @@ def validate_state(state: PlatformState) -> tuple[np.ndarray, ...]:
             n = a.shape[0]
         elif a.shape[0] != n:
             raise StateError(name, a.shape, f'expected {n} samples like position')
+        arrays.append(a)
+    return tuple(arrays)
+
+
+def validate_state(state: PlatformState) -> tuple[np.ndarray, ...]:
+    """Check shapes, finiteness and unit quaternions; return the six fields as float arrays
+    (quaternions divided by their norms). Raises :class:`StateError` naming the field and the
+    first bad sample (for finiteness and norms: the errors the dynamics give)."""
+    arrays = list(_state_arrays(state))
+    for f, a in enumerate(arrays):
         bad = ~np.isfinite(a).all(axis=1)
         if bad.any():
             i = int(np.argmax(bad))
-            raise StateError(name, a[i].tolist(), 'not finite', sample=i)
-        arrays.append(a)
+            raise StateError(PlatformState.FIELDS[f], a[i].tolist(), 'not finite', sample=i)
     q = arrays[3]
     norm = np.sqrt(np.einsum('ni,ni->n', q, q))
     bad = np.abs(norm - 1.0) > QUATERNION_NORM_TOL
@@ -710,122 +855,59 @@ def validate_state(state: PlatformState) -> tuple[np.ndarray, ...]:
     return tuple(arrays)
 
 
+def inverse_dynamics_status(model: RobotModel, state: PlatformState
+                            ) -> tuple[DynamicsResult, DynamicsStatus]:
+    """Inverse dynamics of N samples with a status per sample instead of an exception.
+
+    Every sample goes through the same assembly as :func:`inverse_dynamics_one`; a sample
+    that fails a check (a NaN, a non-unit quaternion, a pose outside the workspace, a
+    singular pose, outputs that overflow) gets its status, its outputs are NaN, and the other
+    samples are unaffected. Only a malformed state as a whole (a field of the wrong shape or
+    sample count) raises :class:`StateError`.
+    """
+    arrays = _state_arrays(state)
+    n = arrays[0].shape[0]
+    out = [np.empty((n, 6)) for _ in range(4)] + [np.empty(n), np.empty(n), np.empty(n)]
+    code = np.zeros(n, dtype=np.int8)
+    index = np.full(n, -1, dtype=np.int8)
+    value = np.full(n, np.nan)
+    with np.errstate(all='ignore'):  # failed samples are reported by status, not warnings
+        for start in range(0, n, BATCH_CHUNK):
+            stop = min(n, start + BATCH_CHUNK)
+            rows = [r for a in arrays for r in np.ascontiguousarray(a[start:stop].T)]
+            checks = FirstFailures(stop - start)
+            lam, vel, force, power, smin, cond, tau = _assemble(_ARRAY, model, checks, *rows)
+            for o, cols in zip(out, (lam, vel, force, power)):
+                block = o[start:stop]
+                for j in range(6):
+                    block[:, j] = cols[j]
+            out[4][start:stop] = smin
+            out[5][start:stop] = cond
+            out[6][start:stop] = tau
+            code[start:stop] = checks.code
+            index[start:stop] = checks.index
+            value[start:stop] = checks.value
+    bad = code != OK
+    if bad.any():
+        for o in out:
+            o[bad] = np.nan
+    return DynamicsResult(*out), DynamicsStatus(code, index, value, model, arrays)
+
+
 def inverse_dynamics(model: RobotModel, state: PlatformState) -> DynamicsResult:
     """Inverse dynamics of N samples (see the module docstring for the method).
 
-    Raises :class:`StateError` for malformed input, :class:`WorkspaceError` for a pose
-    outside the workspace (naming the first sample and leg), and
-    :class:`SingularConfigurationError` for a singular pose.
+    Raises, for the first bad sample, the error :func:`inverse_dynamics_one` raises for it
+    (with its index in the batch): :class:`StateError` for malformed input,
+    :class:`WorkspaceError` for a pose outside the workspace (naming the sample and leg), and
+    :class:`SingularConfigurationError` for a singular pose. :func:`inverse_dynamics_status`
+    gives every sample's status instead.
     """
-    arrays = validate_state(state)
-    n = arrays[0].shape[0]
-    out = [np.empty((n, 6)) for _ in range(4)] + [np.empty(n), np.empty(n), np.empty(n)]
-    k = _leg_constants(model)
-    with np.errstate(all='ignore'):  # bad poses are reported by the checks, not by warnings
-        for start in range(0, n, BATCH_CHUNK):
-            stop = min(n, start + BATCH_CHUNK)
-            _batch_chunk(model, k, [a[start:stop] for a in arrays],
-                         [o[start:stop] for o in out], start)
-    return DynamicsResult(*out)
-
-
-def _batch_chunk(model, k, arrays, out, offset):
-    """One cache-sized chunk. Work arrays are laid out (3 legs, n samples) so that every
-    elementwise operation runs over contiguous rows."""
-    G, vG, aG, q, w, e = (np.ascontiguousarray(a.T) for a in arrays)
-    lam, vel, force, power, smin_out, cond_out, tau_out = out
-    sqrt = np.sqrt
-    b = model.base_offsets
-    p = model.platform_offsets
-    col = np.newaxis
-    Gx, Gy, Gz = G
-    vGx, vGy, vGz = vG
-    aGx, aGy, aGz = aG
-    # lower legs (3, n)
-    lower_axis, upper_axis = _group_axes(model)
-    lower = _leg_loads(sqrt, k, lower_axis, Gx + (p[:3, 0] - b[:3, 0])[:, col],
-                       Gy + (p[:3, 1] - b[:3, 1])[:, col], np.broadcast_to(Gz, (3, Gz.size)),
-                       vGx, vGy, vGz, aGx, aGy, aGz, 0.0, 0.0, 0.0)
-    # upper legs: q_j = Q p_j (3, n)
-    Q = _quaternion_matrix(*q)
-    wx, wy, wz = w
-    ex, ey, ez = e
-    qjx, qjy, qjz, vx, vy, vz, ddx, ddy, ddz = _upper_leg_motion(
-        Q, p[3:, 0][:, col], p[3:, 1][:, col], wx, wy, wz, ex, ey, ez)
-    upper = _leg_loads(sqrt, k, upper_axis, qjx - b[3:, 0][:, col],
-                       qjy - b[3:, 1][:, col],
-                       model.h + qjz, vx, vy, vz, ddx, ddy, ddz, aGx, aGy, aGz)
-    Ll, Ldl, uxl, uyl, uzl, Wxl, Wyl, Wzl, _, _, _, rhol = lower
-    Lu, Ldu, uxu, uyu, uzu, Wxu, Wyu, Wzu, Txu, Tyu, Tzu, rhou = upper
-
-    lam[:, :3] = (Ll - model.L0).T
-    lam[:, 3:] = (Lu - model.L0).T
-    _check_workspace(model, lam, np.concatenate([rhol, rhou]).T, offset)
-    vel[:, :3] = Ldl.T
-    vel[:, 3:] = Ldu.T
-
-    mp = model.mp_lower + model.mp_upper
-    gx, gy, gz = model.gravity
-    FGx = mp * (aGx - gx) + _sum3(Wxl) + _sum3(Txu)
-    FGy = mp * (aGy - gy) + _sum3(Wyl) + _sum3(Tyu)
-    FGz = mp * (aGz - gz) + _sum3(Wzl) + _sum3(Tzu)
-    Mx, My, Mz = _platform_moment(Q, model.platform_inertia, wx, wy, wz, ex, ey, ez)
-    MHx = Mx + _sum3(qjy * Wzu - qjz * Wyu)
-    MHy = My + _sum3(qjz * Wxu - qjx * Wzu)
-    MHz = Mz + _sum3(qjx * Wyu - qjy * Wxu)
-    # columns of the rotation block: a_j = q_j x u_j
-    axu = qjy * uzu - qjz * uyu
-    ayu = qjz * uxu - qjx * uzu
-    azu = qjx * uyu - qjy * uxu
-    # conditioning of the normalised blocks; a singular pose is refused before solving
-    emax_l, *rest = _block_spectrum(np.sqrt, _sym3_extreme_eigs_array, uxl, uyl, uzl, 1.0)
-    smin_l = _smallest_singular_array(emax_l, *rest)
-    emax_u, *rest = _block_spectrum(np.sqrt, _sym3_extreme_eigs_array, axu, ayu, azu,
-                                    1.0 / (model.r * model.r))
-    smin_u = _smallest_singular_array(emax_u, *rest)
-    smin = np.minimum(smin_l, smin_u)
-    bad = smin < MIN_SINGULAR_VALUE
-    if bad.any():
-        i = int(np.argmax(bad))
-        _raise_singular(bool(smin_l[i] <= smin_u[i]), float(smin[i]), offset + i)
-    for col0, f in ((0, _solve3(uxl, uyl, uzl, FGx, FGy, FGz)),
-                    (3, _solve3(axu, ayu, azu, MHx, MHy, MHz))):
-        for j in range(3):
-            force[:, col0 + j] = f[j]
-    np.multiply(force, vel, out=power)
-    smin_out[:] = smin
-    cond_out[:] = np.sqrt(np.maximum(emax_l, emax_u)) / smin
-    if model.lower_yaw_free:
-        # tau_lock = F_psi - sum_k f_k d lambda_k / d psi (see inverse_dynamics_one)
-        pxl, pyl = p[:3, 0][:, col], p[:3, 1][:, col]
-        bxu, byu = b[3:, 0][:, col], b[3:, 1][:, col]
-        fl = force[:, :3].T
-        fu = force[:, 3:].T
-        tau_out[:] = (_sum3(Wyl * pxl - Wxl * pyl - fl * (uyl * pxl - uxl * pyl))
-                      + _sum3((Tyu - Wyu) * bxu - (Txu - Wxu) * byu
-                              - fu * (uxu * byu - uyu * bxu)))
-    else:
-        tau_out[:] = 0.0
-    bad = ~(np.isfinite(force).all(axis=1) & np.isfinite(power).all(axis=1)
-            & np.isfinite(vel).all(axis=1) & np.isfinite(tau_out) & np.isfinite(cond_out))
-    if bad.any():
-        _raise_overflow(offset + int(np.argmax(bad)))
-
-
-def _sum3(a):
-    return a[0] + a[1] + a[2]
-
-
-def _check_workspace(model, lam, rho, offset):
-    lo, hi = model.stroke_min, model.stroke_max
-    bad = (lam < lo) | (lam > hi)
-    if bad.any():
-        i, leg = np.unravel_index(int(np.argmax(bad)), bad.shape)
-        _raise_stroke(int(leg), float(lam[i, leg]), lo, hi, offset + int(i))
-    bad = rho < VERTICAL_TOL
-    if bad.any():
-        i, leg = np.unravel_index(int(np.argmax(bad)), bad.shape)
-        _raise_vertical(int(leg), float(rho[i, leg]), offset + int(i))
+    result, status = inverse_dynamics_status(model, state)
+    err = status.first_error()
+    if err is not None:
+        raise err
+    return result
 
 
 def static_forces(model: RobotModel, position, quaternion) -> np.ndarray:

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .dynamics import DynamicsResult, SampleResult
+from .dynamics import DynamicsResult, FirstFailures, SampleResult
 from .model import LEG_NAMES, RobotModel
 
 LIMIT_NAMES: tuple[str, ...] = ('ok', 'stroke_min', 'stroke_max', 'max_speed', 'max_force',
@@ -74,70 +74,67 @@ class LimitStatus:
 
 def has_limits(model: RobotModel) -> bool:
     """True when any limit is enabled."""
-    return bool(np.isfinite(model.stroke_limits).any() or np.isfinite(model.speed_limits).any()
-                or np.isfinite(model.force_limits).any() or model.min_singular_value_limit > 0)
+    return bool(model.limit_bounds) or model.min_singular_value_limit > 0
+
+
+_CODES = {name: code for code, name in enumerate(LIMIT_NAMES)}
+
+
+def _check(model: RobotModel, check, lam, vel, force, smin) -> None:
+    """Every enabled limit in the documented order, on one sample (floats, each quantity a
+    6-sequence) or on N (each quantity 6 rows (N,)). ``check(bad, code, leg, value, bound)``
+    records the first broken limit of each sample and returns True when nothing more can be
+    recorded."""
+    for kind, k, bound in model.limit_bounds:
+        if kind == 'stroke_min':
+            value = lam[k]
+            bad = value < bound
+        elif kind == 'stroke_max':
+            value = lam[k]
+            bad = value > bound
+        else:
+            value = abs(vel[k] if kind == 'max_speed' else force[k])
+            bad = value > bound
+        if check(bad, _CODES[kind], k, value, bound):
+            return
+    margin = model.min_singular_value_limit
+    if margin > 0:
+        check(smin < margin, MIN_SINGULAR_VALUE, -1, smin, margin)
+
+
+class _FirstOne:
+    """One sample's check: keeps the first broken limit."""
+
+    __slots__ = ('hit',)
+
+    def __init__(self):
+        self.hit = None
+
+    def __call__(self, bad, code, leg, value, bound):
+        if bad:
+            self.hit = LimitViolation(LIMIT_NAMES[code], LEG_NAMES[leg] if leg >= 0 else '',
+                                      float(value), float(bound))
+            return True
+        return False
 
 
 def check_limits(model: RobotModel, result: DynamicsResult) -> LimitStatus:
-    """Statuses of N samples of :func:`dynamics.inverse_dynamics` output."""
-    n = result.force.shape[0]
-    code = np.zeros(n, dtype=np.int8)
-    leg = np.full(n, -1, dtype=np.int8)
-    value = np.full(n, np.nan)
-    bound = np.full(n, np.nan)
-    smin = model.min_singular_value_limit
-    checks = (
-        (STROKE_MIN, result.displacement, model.stroke_limits[:, 0], np.less),
-        (STROKE_MAX, result.displacement, model.stroke_limits[:, 1], np.greater),
-        (MAX_SPEED, np.abs(result.velocity), model.speed_limits, np.greater),
-        (MAX_FORCE, np.abs(result.force), model.force_limits, np.greater),
-    )
-    # later checks first, so that the first limit in the documented order wins
-    if smin > 0:
-        bad = result.min_singular_value < smin
-        code[bad] = MIN_SINGULAR_VALUE
-        value[bad] = result.min_singular_value[bad]
-        bound[bad] = smin
-        leg[bad] = -1
-    for c, values, bounds, op in reversed(checks):
-        if not np.isfinite(bounds).any():
-            continue
-        broken = op(values, bounds)
-        bad = broken.any(axis=1)
-        if not bad.any():
-            continue
-        first = np.argmax(broken, axis=1)
-        rows = np.nonzero(bad)[0]
-        code[rows] = c
-        leg[rows] = first[rows]
-        value[rows] = values[rows, first[rows]]
-        bound[rows] = bounds[first[rows]]
-    return LimitStatus(code, leg, value, bound)
+    """Statuses of N samples of :func:`dynamics.inverse_dynamics` output (the checks of
+    :func:`check_limits_one`, sample by sample)."""
+    checks = FirstFailures(result.force.shape[0])
+    _check(model, checks, result.displacement.T, result.velocity.T, result.force.T,
+           result.min_singular_value)
+    return LimitStatus(checks.code, checks.index, checks.value, checks.bound)
 
 
 def check_limits_one(model: RobotModel, sample: SampleResult) -> LimitViolation | None:
     """The first limit one sample of :func:`dynamics.inverse_dynamics_one` breaks, or None."""
-    stroke = model.stroke_limits
-    for k in range(6):
-        lam = sample.displacement[k]
-        if lam < stroke[k, 0]:
-            return LimitViolation('stroke_min', LEG_NAMES[k], lam, float(stroke[k, 0]))
-    for k in range(6):
-        lam = sample.displacement[k]
-        if lam > stroke[k, 1]:
-            return LimitViolation('stroke_max', LEG_NAMES[k], lam, float(stroke[k, 1]))
-    for k in range(6):
-        v = abs(sample.velocity[k])
-        if v > model.speed_limits[k]:
-            return LimitViolation('max_speed', LEG_NAMES[k], v, float(model.speed_limits[k]))
-    for k in range(6):
-        f = abs(sample.force[k])
-        if f > model.force_limits[k]:
-            return LimitViolation('max_force', LEG_NAMES[k], f, float(model.force_limits[k]))
-    if sample.min_singular_value < model.min_singular_value_limit:
-        return LimitViolation('min_singular_value', '', sample.min_singular_value,
-                              model.min_singular_value_limit)
-    return None
+    if not model.limit_bounds and not model.min_singular_value_limit > 0:
+        return None
+    check = _FirstOne()
+    _check(model, check, sample.displacement, sample.velocity, sample.force,
+           sample.min_singular_value)
+    return check.hit
 
 
 def clamp_forces(model: RobotModel, force):

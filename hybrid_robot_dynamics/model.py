@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
@@ -47,7 +47,13 @@ class RobotModel:
     the translation lock carries tau_lock.
     Limits (``limits.*``, expanded per leg): ``stroke_limits`` (6, 2) [min, max] of lambda
     (-inf / inf where a bound is 0, i.e. disabled), ``speed_limits`` (6,) and
-    ``force_limits`` (6,) (inf where disabled), ``min_singular_value_limit``.
+    ``force_limits`` (6,) (inf where disabled), ``min_singular_value_limit``;
+    ``limit_bounds``: the enabled bounds as ``(kind, leg, bound)`` in the order the limits are
+    checked (kind ``'stroke_min'``, ``'stroke_max'``, ``'max_speed'``, ``'max_force'``; legs
+    0..5 within each).
+
+    ``kernel``: the constants of the dynamics' per-leg kernel and assembly
+    (:class:`KernelConstants`), computed here once so that the frozen model never changes.
 
     Leg inertia: cylinder and piston share the leg's rotation, so their *central* inertias are
     summed in the leg frame [u, n, u x n]: ``leg_inertia_unw`` = (axial, about n, about u x n).
@@ -85,6 +91,8 @@ class RobotModel:
     speed_limits: np.ndarray = field(repr=False, default=None)
     force_limits: np.ndarray = field(repr=False, default=None)
     min_singular_value_limit: float = 0.0
+    limit_bounds: tuple = field(repr=False, default=())
+    kernel: 'KernelConstants' = field(repr=False, default=None)
 
     @property
     def stroke_min(self) -> float:
@@ -99,6 +107,74 @@ class RobotModel:
     def with_overrides(self, overrides: Mapping[str, Any]) -> 'RobotModel':
         """A new model: these parameters plus ``overrides`` (validated whole)."""
         return build_model(overrides, base=self.parameters)
+
+
+class KernelConstants(NamedTuple):
+    """Derived constants of the inverse-dynamics assembly (:mod:`.dynamics`), in the forms its
+    one-sample path (Python floats) and its batch path (numpy columns) take.
+
+    ``leg``: (m1, m2, m3, axial, transverse n, transverse u x n inertia of a leg, J1 about its
+    first axis, gx, gy, gz, l2 / 2, l3 / 2), in the order the per-leg kernel unpacks them.
+    ``lower_float``: per lower leg (cx, cy, axis) with c = S4 offset - S1 (G = 0) and axis
+    None (the base-frame z) or the leg's first U-joint axis (kx, ky, kz);
+    ``upper_float``: per upper leg (px, py, bx, by, axis), p its S4 offset in the platform
+    frame, b its S1 offset from G. ``lower_array`` / ``upper_array``: the same as (3, 1)
+    columns, the axis None when all three are z, else three (3, 1) columns.
+    ``lower_arms``: (px, py) of S4 - G per lower leg; ``upper_arms``: (bx, by) of S1 - G per
+    upper leg (the lever arms of a yaw of the lower platform). ``platform_mass``: lower plus
+    upper platform mass; ``inv_r2``: 1 / r^2, the scale of the rotation block's Gram matrix.
+    """
+
+    leg: tuple
+    lower_float: tuple
+    upper_float: tuple
+    lower_array: tuple
+    upper_array: tuple
+    lower_arms: tuple
+    upper_arms: tuple
+    platform_mass: float
+    inv_r2: float
+
+
+def _kernel_constants(p, m1, m2, m3, leg_unw, gravity, l2, l3, r, base_off, plat_off,
+                      axes) -> KernelConstants:
+    axis_list = [None if tuple(a) == (0.0, 0.0, 1.0) else tuple(a) for a in axes.tolist()]
+    b = base_off.tolist()
+    q = plat_off.tolist()
+    lower_float = tuple((q[j][0] - b[j][0], q[j][1] - b[j][1], axis_list[j]) for j in range(3))
+    upper_float = tuple((q[j][0], q[j][1], b[j][0], b[j][1], axis_list[j])
+                        for j in range(3, 6))
+
+    def column(values):
+        c = np.array(values, dtype=float).reshape(3, 1)
+        c.setflags(write=False)
+        return c
+
+    def group_axis(legs):
+        if all(axis_list[j] is None for j in legs):
+            return None
+        return tuple(column([axes[j, i] for j in legs]) for i in range(3))
+
+    lower_array = (column([c[0] for c in lower_float]), column([c[1] for c in lower_float]),
+                   group_axis(range(3)))
+    upper_array = tuple(column([c[i] for c in upper_float]) for i in range(4)) + (
+        group_axis(range(3, 6)),)
+    return KernelConstants(
+        leg=(m1, m2, m3, leg_unw[0], leg_unw[1], leg_unw[2], p['inertia.cross_diagonal'][2],
+             gravity[0], gravity[1], gravity[2], l2 / 2, l3 / 2),
+        lower_float=lower_float, upper_float=upper_float, lower_array=lower_array,
+        upper_array=upper_array, lower_arms=tuple((q[j][0], q[j][1]) for j in range(3)),
+        upper_arms=tuple((b[j][0], b[j][1]) for j in range(3, 6)),
+        platform_mass=p['inertia.lower_platform_mass'] + p['inertia.upper_platform_mass'],
+        inv_r2=1.0 / (r * r))
+
+
+def _limit_bounds(stroke, speed, force) -> tuple:
+    out = []
+    for kind, bounds in (('stroke_min', stroke[:, 0]), ('stroke_max', stroke[:, 1]),
+                         ('max_speed', speed), ('max_force', force)):
+        out.extend((kind, k, float(bounds[k])) for k in range(6) if math.isfinite(bounds[k]))
+    return tuple(out)
 
 
 def _central_diagonal(name: str, diag: list[float], mass: float, arm: float,
@@ -202,18 +278,22 @@ def build_model(overrides: Mapping[str, Any] | None = None,
     base_off.setflags(write=False)
     plat_off.setflags(write=False)
     frozen = MappingProxyType({n: tuple(v) if isinstance(v, list) else v for n, v in p.items()})
+    gravity = tuple(p['gravity'])
+    kernel = _kernel_constants(p, p['inertia.cross_mass'], m2, m3, leg_unw, gravity, l2, l3, r,
+                               base_off, plat_off, axes)
     return RobotModel(
         parameters=frozen, R=R, r=r, h=h, nu=nu, l2=l2, l3=l3, delta=delta, beta=beta,
         L0=L0, l1=l1, m1=p['inertia.cross_mass'], m2=m2, m3=m3,
         mp_lower=p['inertia.lower_platform_mass'], mp_upper=p['inertia.upper_platform_mass'],
         cross_inertia_z=p['inertia.cross_diagonal'][2], leg_inertia_unw=leg_unw,
         platform_inertia=tuple(p['inertia.upper_platform_diagonal']),
-        gravity=tuple(p['gravity']), base_offsets=base_off, platform_offsets=plat_off,
+        gravity=gravity, base_offsets=base_off, platform_offsets=plat_off,
         base_offsets_list=tuple(map(tuple, base_off.tolist())),
         platform_offsets_list=tuple(map(tuple, plat_off.tolist())),
         first_axes=axes, first_axes_list=tuple(map(tuple, axes.tolist())),
         lower_yaw_free=axis_kind == 'vertical', stroke_limits=stroke, speed_limits=speed,
-        force_limits=force, min_singular_value_limit=p['limits.min_singular_value'])
+        force_limits=force, min_singular_value_limit=p['limits.min_singular_value'],
+        limit_bounds=_limit_bounds(stroke, speed, force), kernel=kernel)
 
 
 def _per_leg(p: Mapping[str, Any], name: str) -> np.ndarray:

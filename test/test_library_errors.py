@@ -332,3 +332,117 @@ def test_collapsed_leg_is_refused_naming_the_leg():
     Gxy = m.base_offsets[0, :2] - m.platform_offsets[0, :2]
     d = _state_at(_good(), 0, G=[Gxy[0], Gxy[1], 0.0], q=[0, 0, 0, 1])
     _expect_workspace_error(m, d, 0, 'A', 'piston leaves its cylinder')
+
+
+# ------------------------------------------------------------------------------------------
+# per-sample statuses of the batch
+
+def _yaw_q(theta):
+    return [0.0, 0.0, math.sin(theta / 2), math.cos(theta / 2)]
+
+
+def _bad_samples(model):
+    """(what, {field: value}) for a sample of every kind of failure; the rest of the sample
+    is a good one."""
+    a = model.base_offsets[0, :2] - model.platform_offsets[0, :2]
+    robot = rm.RefRobot()
+    hi = robot.l2 - (rm.home_length(robot) - robot.l3)
+    xy = -0.05 * np.array([math.cos(2 * math.pi / 3), math.sin(2 * math.pi / 3)])
+    z = _height_for(robot, xy, 1, hi + 1e-4)
+    cases = [(f'{f} {v}', {f: 'nan' if v == NAN else v}) for f, v in
+             (('position', NAN), ('velocity', INF), ('acceleration', -INF),
+              ('quaternion', NAN), ('angular_velocity', NAN), ('angular_acceleration', INF))]
+    return cases + [
+        ('two fields, the first wins', {'acceleration': 'nan', 'angular_velocity': 'nan'}),
+        ('quaternion norm', {'quaternion': [0.0, 0.0, 0.0, 1.0 + 1e-5]}),
+        ('zero quaternion', {'quaternion': [0.0, 0.0, 0.0, 0.0]}),
+        ('stroke, leg B', {'position': [xy[0], xy[1], z], 'quaternion': [0, 0, 0, 1]}),
+        ('collapsed leg A', {'position': [a[0], a[1], 0.0], 'quaternion': [0, 0, 0, 1]}),
+        ('vertical leg A', {'position': [a[0], a[1], 0.8], 'quaternion': [0, 0, 0, 1]}),
+        ('singular D-F', {'position': [0.0, 0.0, model.h], 'quaternion': _yaw_q(-model.nu)}),
+        ('overflow', {'angular_velocity': [1e200, 0.0, 0.0]}),
+        ('huge but finite', {'position': [1e308, 1e308, 0.8]}),
+    ]
+
+
+def _plant(d, i, values):
+    d = {k: v.copy() for k, v in d.items()}
+    for f, v in values.items():
+        if v == 'nan':
+            d[f][i, 1] = NAN
+        else:
+            d[f][i] = v
+    return d
+
+
+def test_batch_statuses_are_the_single_path_errors():
+    """Every kind of bad sample in one batch: each gets a status whose error is the one the
+    one-sample path raises for it (class, field, value, reason, leg, message; the sample index
+    is the batch's), the good samples' outputs are those of a batch without the bad ones, and
+    inverse_dynamics raises the first bad sample's error."""
+    from hybrid_robot_dynamics.dynamics import (STATUS_NAMES, DynamicsStatus,
+                                                inverse_dynamics_status)
+    cases = _bad_samples(MODEL)
+    bad_at = {what: 1 + 2 * c for c, (what, _) in enumerate(cases)}  # good ones between
+    rows = sorted(bad_at.values())
+    d = _good(2 * len(cases) + 2)
+    for what, values in cases:
+        d = _plant(d, bad_at[what], values)
+    n = len(d['position'])
+    res, status = inverse_dynamics_status(MODEL, PlatformState(**d))
+    assert isinstance(status, DynamicsStatus)
+    assert status.code.shape == (n,) and status.ok.shape == (n,)
+    assert sorted(np.flatnonzero(~status.ok).tolist()) == rows
+    for what, i in bad_at.items():
+        with pytest.raises(HybridRobotError) as err:
+            inverse_dynamics_one(MODEL, *_single(d, i))
+        one = err.value
+        got = status.error(i)
+        assert type(got) is type(one), (what, got, one)
+        assert (got.field, got.reason, got.leg, got.sample) == (one.field, one.reason,
+                                                                one.leg, i), (what, got, one)
+        assert _same_value(got.value, one.value), (what, got.value, one.value)
+        assert str(got) == str(one).replace('sample 0', f'sample {i}'), (what, got, one)
+        assert STATUS_NAMES[status.code[i]] != 'ok'
+        for out in (res.force[i], res.power[i], res.displacement[i], res.velocity[i]):
+            assert np.isnan(out).all(), what
+    # the kinds are the expected ones
+    kind = {what: STATUS_NAMES[status.code[i]] for what, i in bad_at.items()}
+    assert kind['two fields, the first wins'] == 'not_finite'
+    assert status.error(bad_at['two fields, the first wins']).field == 'acceleration'
+    assert kind['quaternion norm'] == kind['zero quaternion'] == 'not_unit_quaternion'
+    assert kind['stroke, leg B'] == kind['collapsed leg A'] == kind['huge but finite'] == 'stroke'
+    assert kind['vertical leg A'] == 'vertical' and kind['singular D-F'] == 'singular'
+    assert kind['overflow'] == 'overflow'
+    assert [e for _, e in status.errors()][0].sample == rows[0]
+    # the good samples: exactly what a batch of them alone gives
+    good = np.flatnonzero(status.ok)
+    alone = inverse_dynamics(MODEL, PlatformState(**{f: v[good] for f, v in d.items()}))
+    for f in ('displacement', 'velocity', 'force', 'power', 'min_singular_value', 'condition',
+              'lock_torque'):
+        assert np.array_equal(getattr(res, f)[good], getattr(alone, f)), f
+    # the raising batch path: the first bad sample's error
+    with pytest.raises(HybridRobotError) as err:
+        inverse_dynamics(MODEL, PlatformState(**d))
+    assert str(err.value) == str(status.error(rows[0]))
+
+
+def _same_value(a, b):
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return _same(a, b)
+
+
+def test_statuses_across_chunks():
+    """A bad sample in every chunk of a long batch: each is found, with its own index."""
+    from hybrid_robot_dynamics.dynamics import BATCH_CHUNK, inverse_dynamics_status
+    n = 2 * BATCH_CHUNK + 5
+    d = _good(n)
+    bad = [3, BATCH_CHUNK - 1, BATCH_CHUNK, 2 * BATCH_CHUNK + 4]
+    for i in bad:
+        d['velocity'][i, 2] = NAN
+    res, status = inverse_dynamics_status(MODEL, PlatformState(**d))
+    assert np.flatnonzero(~status.ok).tolist() == bad
+    assert [status.error(i).sample for i in bad] == bad
+    assert all(status.error(i).field == 'velocity' for i in bad)
+    assert status.error(0) is None and np.isfinite(res.force[~np.isin(np.arange(n), bad)]).all()
