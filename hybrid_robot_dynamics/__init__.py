@@ -8,18 +8,19 @@ imports rclpy; ``hybrid_robot_dynamics.ros`` and ``hybrid_robot_dynamics.bag`` h
 parts. Frames, signs and names: see :mod:`hybrid_robot_dynamics.kinematics`.
 """
 
-from .dynamics import (DynamicsResult, PlatformState, SampleResult, inverse_dynamics,
-                       inverse_dynamics_one, static_forces)
+from .dynamics import (DynamicsResult, DynamicsStatus, PlatformState, SampleResult,
+                       inverse_dynamics, inverse_dynamics_one, inverse_dynamics_status,
+                       static_forces)
 from .errors import (HybridRobotError, ParameterError, SingularConfigurationError, StateError,
                      WorkspaceError)
 from .model import LEG_NAMES, RobotModel, build_model, default_model, model_from_file
 from .trajectories import SCENARIOS, scenario_state, time_grid
 
 __all__ = [
-    'DynamicsResult', 'HybridRobotError', 'LEG_NAMES', 'ParameterError', 'PlatformState',
+    'DynamicsResult', 'DynamicsStatus', 'HybridRobotError', 'LEG_NAMES', 'ParameterError', 'PlatformState',
     'RobotModel', 'SCENARIOS', 'SampleResult', 'SingularConfigurationError', 'StateError',
     'WorkspaceError', 'build_model', 'default_model', 'inverse_dynamics',
-    'inverse_dynamics_one', 'model_from_file', 'scenario_state', 'static_forces', 'time_grid',
+    'inverse_dynamics_one', 'inverse_dynamics_status', 'model_from_file', 'scenario_state', 'static_forces', 'time_grid',
 ]
 
 __version__ = '0.1.0'

@@ -1,7 +1,9 @@
 """``python -m hybrid_robot_dynamics <verb> ...``: argument parsing and error reporting only.
 
 Verbs: ``simulate`` (the paper's scenarios through the library, to CSV / PNG / a summary).
-Every error becomes one line on stderr and exit status 2, never a traceback.
+Every error becomes one line on stderr and exit status 2, never a traceback. ``simulate``
+runs under :func:`outputs.exit_on_signals`: SIGINT gives status 130 and SIGTERM / SIGHUP
+128 + the signal number, and no temporary file is left behind.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import sys
 from typing import Callable, Sequence
 
 from .errors import HybridRobotError
+from .outputs import Terminated
 
 EXIT_USAGE = 2
 
@@ -43,33 +46,74 @@ def load_model(params_file: str | None, overrides: Sequence[str]):
     return build_model(over, base=base)
 
 
+SIMULATE_MAX_SAMPLES = 1_000_000
+"""The most samples ``simulate`` computes (round(duration / dt) + 1): 10,000 s at the default
+dt. The CSV is written in blocks, so memory stays bounded below it; beyond it, the run is
+refused before anything is computed."""
+
+SIMULATE_BLOCK = 65_536
+"""Samples computed and written per block."""
+
+
 def _simulate(args) -> int:
+    from . import outputs
+    from .trajectories import sample_count
+
+    try:
+        n = sample_count(args.dt, args.duration)
+    except ValueError as err:
+        raise CliError(f'simulate: {err}') from err
+    if n > SIMULATE_MAX_SAMPLES:
+        raise CliError(f'simulate: --duration {args.duration:g} s at --dt {args.dt:g} s is '
+                       f'{n} samples, more than the {SIMULATE_MAX_SAMPLES} simulate computes '
+                       f'(at this dt at most {(SIMULATE_MAX_SAMPLES - 1) * args.dt:g} s)')
+    outputs.check_outputs([args.csv, args.plot], [args.params])
+    if args.plot:
+        from . import report
+        report.check_plot_path(args.plot)
+    model = load_model(args.params, args.overrides)
+    with outputs.exit_on_signals():
+        return _simulate_run(args, model, n)
+
+
+def _simulate_run(args, model, n: int) -> int:
+    """Both outputs are reserved first (exclusive temporaries, targets checked) and appear
+    only when everything succeeded."""
+    import contextlib
+
     import numpy as np
 
-    from . import report
+    from . import outputs, report
     from .dynamics import PlatformState, inverse_dynamics
-    from .trajectories import scenario_state, time_grid
+    from .trajectories import scenario_state
 
-    model = load_model(args.params, args.overrides)
-    try:
-        t = time_grid(args.dt, args.duration)
-    except ValueError as err:
-        raise CliError(str(err)) from err
-    state = scenario_state(args.scenario, t, model.h)
-    result = inverse_dynamics(model, state)
-    report.write_csv(args.csv, t, result.displacement, result.velocity, result.force,
-                     result.power, extra=[('tau_lock', result.lock_torque)])
-    static = inverse_dynamics(model, PlatformState.at_rest(state.position[:1],
-                                                           state.quaternion[:1]))
-    title = (f'scenario {args.scenario}, inertia.reference = '
-             f'{model.parameters["inertia.reference"]}')
-    if args.plot:
-        report.plot(args.plot, t, result.force, result.power, title)
-    print(report.summary_text(t, result.force, result.power, static.force[0], title))
-    print(report.lock_text(t, result.lock_torque, float(static.lock_torque[0]),
+    t = np.arange(n) * args.dt  # exactly trajectories.time_grid(dt, duration)
+    first = scenario_state(args.scenario, t[:1], model.h)
+    static = inverse_dynamics(model, PlatformState.at_rest(first.position, first.quaternion))
+    kept = {f: [] for f in ('force', 'power', 'lock_torque', 'min_singular_value',
+                            'condition')}
+    with contextlib.ExitStack() as stack:
+        png = stack.enter_context(outputs.atomic_path(args.plot)) if args.plot else None
+        fh = stack.enter_context(report.open_csv(args.csv))
+        fh.write(report.csv_header(['tau_lock']))
+        for start in range(0, n, SIMULATE_BLOCK):
+            tb = t[start:start + SIMULATE_BLOCK]
+            res = inverse_dynamics(model, scenario_state(args.scenario, tb, model.h))
+            report.write_rows(fh, np.hstack([report.csv_table(
+                tb, res.displacement, res.velocity, res.force, res.power),
+                res.lock_torque[:, None]]))
+            for f, parts in kept.items():
+                parts.append(getattr(res, f))
+        force, power, tau, smin, cond = (np.concatenate(parts) for parts in kept.values())
+        title = (f'scenario {args.scenario}, inertia.reference = '
+                 f'{model.parameters["inertia.reference"]}')
+        if png is not None:
+            report.save_plot(png, report.plot_format(args.plot), t, force, power, title)
+    print(report.summary_text(t, force, power, static.force[0], title))
+    print(report.lock_text(t, tau, float(static.lock_torque[0]),
                            model.parameters['geometry.lower_first_axis']))
-    print(f'min normalised singular value {np.min(result.min_singular_value):.4f}, '
-          f'max condition {np.max(result.condition):.3f}')
+    print(f'min normalised singular value {np.min(smin):.4f}, '
+          f'max condition {np.max(cond):.3f}')
     print(f'wrote {args.csv}' + (f' and {args.plot}' if args.plot else ''))
     return 0
 
@@ -82,12 +126,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='verb', metavar='VERB', parser_class=_Parser)
     sim = sub.add_parser('simulate', help='run a paper scenario through the inverse dynamics',
                          description='Run one of the paper\'s eq. 5 scenarios through the '
-                                     'inverse dynamics; write the MODEL.md CSV, optionally '
-                                     'a plot, and print a summary.')
+                                     'inverse dynamics; write the exchange CSV (see '
+                                     'doc/model.md), optionally a plot, and print a summary.')
     sim.add_argument('--scenario', required=True, choices=sorted(SCENARIOS))
     _model_args(sim)
     sim.add_argument('--dt', type=float, default=0.01, help='sample spacing, s (0.01)')
-    sim.add_argument('--duration', type=float, default=3.0, help='duration, s (3.0)')
+    sim.add_argument('--duration', type=float, default=3.0,
+                     help=f'duration, s (3.0); at most {SIMULATE_MAX_SAMPLES} samples')
     sim.add_argument('--csv', required=True, metavar='OUT.csv')
     sim.add_argument('--plot', metavar='OUT.png')
     sim.set_defaults(func=_simulate)
@@ -109,10 +154,14 @@ def run(argv: Sequence[str] | None, parser_factory: Callable[[], argparse.Argume
     except (CliError, HybridRobotError) as err:
         print('error: ' + ' '.join(str(err).split()), file=sys.stderr)
     except OSError as err:
-        print(f'error: {err.filename or ""}: {err.strerror}', file=sys.stderr)
+        text = (f'{err.filename}: {err.strerror}' if err.strerror and err.filename is not None
+                else str(err))
+        print('error: ' + ' '.join(text.split()), file=sys.stderr)
     except KeyboardInterrupt:
         print('error: interrupted', file=sys.stderr)
         return 130
+    except Terminated as err:  # SIGTERM / SIGHUP under outputs.exit_on_signals: quietly
+        return int(err.code)
     return EXIT_USAGE
 
 

@@ -8,6 +8,9 @@ sample index and the leg.
 
 from __future__ import annotations
 
+import reprlib
+from itertools import islice
+
 
 class HybridRobotError(ValueError):
     """Base class of every error raised by :mod:`hybrid_robot_dynamics` on bad input.
@@ -32,12 +35,67 @@ class HybridRobotError(ValueError):
             where.append(f'leg {leg}')
         loc = f' ({", ".join(where)})' if where else ''
         shown = '' if value is None else f' (value: {_short(value)})'
-        super().__init__(f'{field}{loc}: {reason}{shown}')
+        super().__init__(f'{_cut(str(field))}{loc}: {reason}{shown}')
+
+
+MAX_QUOTED = 200
+"""A value (or a field name) is quoted in a message up to this many characters."""
+
+
+class _BoundedRepr(reprlib.Repr):
+    """reprlib's bounded repr, also for what reprlib would still render whole: a dict or set
+    is not sorted, bytes and ints are cut, and a value whose repr fails is named by type."""
+
+    def __init__(self):
+        super().__init__(maxlevel=4, maxtuple=8, maxlist=8, maxarray=8, maxdict=6, maxset=6,
+                         maxfrozenset=6, maxdeque=6, maxstring=MAX_QUOTED,
+                         maxlong=MAX_QUOTED, maxother=MAX_QUOTED)
+
+    def repr_dict(self, x, level):
+        if not x:
+            return '{}'
+        if level <= 0:
+            return '{...}'
+        pieces = [f'{self.repr1(k, level - 1)}: {self.repr1(v, level - 1)}'
+                  for k, v in islice(x.items(), self.maxdict)]
+        return '{' + ', '.join(pieces) + (', ...' if len(x) > self.maxdict else '') + '}'
+
+    def repr_set(self, x, level):
+        if not x:
+            return 'set()'
+        pieces = [self.repr1(v, level - 1) for v in islice(x, self.maxset)]
+        return '{' + ', '.join(pieces) + (', ...' if len(x) > self.maxset else '') + '}'
+
+    def repr_bytes(self, x, level):
+        return repr(x[:MAX_QUOTED]) + ('...' if len(x) > MAX_QUOTED else '')
+
+    def repr_int(self, x, level):
+        if x.bit_length() > 4 * MAX_QUOTED:  # no decimal conversion of a huge int
+            return f'<int of {x.bit_length()} bits>'
+        return super().repr_int(x, level)
+
+    def repr_instance(self, x, level):
+        try:
+            return super().repr_instance(x, level)
+        except Exception:  # noqa: BLE001 - a message must never fail
+            return f'<{type(x).__name__}>'
+
+
+_REPR = _BoundedRepr()
+
+
+def _cut(text: str) -> str:
+    return text if len(text) <= MAX_QUOTED else text[:MAX_QUOTED - 3] + '...'
 
 
 def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 120 else text[:117] + '...'
+    """``repr(value)`` up to :data:`MAX_QUOTED` characters, at a cost bounded whatever the
+    value's size (a huge or deeply nested value is never rendered whole)."""
+    try:
+        text = _REPR.repr(value)
+    except Exception:  # noqa: BLE001 - a message must never fail
+        text = f'<{type(value).__name__}>'
+    return _cut(text)
 
 
 class ParameterError(HybridRobotError):

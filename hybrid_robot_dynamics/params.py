@@ -278,50 +278,50 @@ def load_params_file(path: str, node_name: str = 'inverse_dynamics') -> dict[str
     """Read a ROS 2 params file and return the validated model parameters (defaults updated
     with the file's values). Node parameters in the file are checked but not returned.
 
-    Raises :class:`ParameterError` naming the file and the parameter for anything bad.
+    The file is read through :mod:`.safe_yaml` (bounded size, no aliases or anchors). Raises
+    :class:`ParameterError` naming the file and the parameter for anything bad; an unknown
+    name gets the closest declared one.
     """
-    import yaml  # local import: only file loading needs it
+    from . import safe_yaml  # local import: only file loading needs YAML
 
     try:
-        with open(path, encoding='utf-8') as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as err:
-        raise ParameterError(str(path), None, f'cannot read params file: {err.strerror}') \
-            from err
-    except yaml.YAMLError as err:
-        raise ParameterError(str(path), None, f'not valid YAML: {_yaml_problem(err)}') \
-            from err
+        doc = safe_yaml.load_file(path)
+    except safe_yaml.YamlError as err:
+        raise ParameterError(str(path), None, _without_source(str(err), str(path))) from None
     flat = flatten_params_yaml(doc, str(path), node_name)
     model_over = {}
     for name, value in flat.items():
-        coerce(name, value)  # unknown names and bad node values fail here, too
+        try:
+            coerce(name, value)  # unknown names and bad node values fail here, too
+        except ParameterError as err:
+            raise ParameterError(err.field, err.value, f'{err.reason} (in {path})') from None
         if name in MODEL_PARAMETER_NAMES:
             model_over[name] = value
     return merge(defaults(), model_over)
 
 
 def parse_override(text: str) -> tuple[str, Any]:
-    """Parse one ``NAME:=VALUE`` override as ``--ros-args -p`` does (YAML value syntax).
+    """Parse one ``NAME:=VALUE`` override as ``--ros-args -p`` does (YAML value syntax, read
+    through :mod:`.safe_yaml`: no aliases or anchors).
 
     ``-p inertia.cylinder_mass:=2`` gives 2 (later coerced to 2.0), ``-p gravity:=[0, 0,
     -1.62]`` a list, ``-p inertia.reference:=com`` a string.
     """
-    import yaml
+    from . import safe_yaml
 
     name, sep, raw = text.partition(':=')
     if not sep or not name:
         raise ParameterError(text, text, 'expected NAME:=VALUE')
+    name = name.strip()
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ''
-    except yaml.YAMLError as err:
-        raise ParameterError(name, raw, f'cannot parse value: {_yaml_problem(err)}') from err
-    return name.strip(), value
+        value = safe_yaml.loads(raw, source=name) if raw.strip() else ''
+    except safe_yaml.YamlError as err:
+        raise ParameterError(name, raw, 'cannot parse value: '
+                             + _without_source(str(err), name)) from None
+    return name, value
 
 
-def _yaml_problem(err) -> str:
-    """A YAML error in one line: what is wrong and where."""
-    mark = getattr(err, 'problem_mark', None)
-    problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
-    if mark is not None:
-        return f'{problem} at line {mark.line + 1}, column {mark.column + 1}'
-    return problem
+def _without_source(message: str, source: str) -> str:
+    """A :class:`safe_yaml.YamlError` message without its leading ``source: ``."""
+    prefix = f'{source}: '
+    return message[len(prefix):] if message.startswith(prefix) else message

@@ -1,16 +1,19 @@
-"""Outputs for people and other programs: the MODEL.md CSV, the summary table, the plots.
+"""Outputs for people and other programs: the exchange CSV, the summary table, the plots.
 
-CSV (MODEL.md "Exchange format"): header ``t,lambda_A..F,v_A..F,f_A..F,P_A..F``, one row per
-sample, every value written with ``%.17g``. Arrays are (N, 6) in the order A..F, SI units.
+CSV (doc/model.md, "CSV exchange format"): header ``t,lambda_A..F,v_A..F,f_A..F,P_A..F``, one
+row per sample, every value written with ``%.17g``. Arrays are (N, 6) in the order A..F, SI
+units. Files are written through :mod:`.outputs`: an exclusive temporary beside the target,
+renamed over it when complete, removed on any failure.
 """
 
 from __future__ import annotations
 
-import os
-from typing import Sequence
+from pathlib import Path
+from typing import Sequence, TextIO
 
 import numpy as np
 
+from . import outputs
 from .model import LEG_NAMES
 
 CSV_COLUMNS: tuple[str, ...] = ('t',) + tuple(
@@ -25,23 +28,33 @@ def csv_table(t, displacement, velocity, force, power) -> np.ndarray:
                             (displacement, velocity, force, power)])
 
 
+def csv_header(extra_names: Sequence[str] = ()) -> str:
+    """The header line of the exchange CSV (with a newline), ``extra_names`` appended."""
+    return ','.join(list(CSV_COLUMNS) + list(extra_names)) + '\n'
+
+
+def write_rows(fh: TextIO, table: np.ndarray) -> None:
+    """Rows of a (N, columns) table, each value with ``%.17g`` (no ``-0``)."""
+    for row in np.asarray(table, dtype=float) + 0.0:
+        fh.write(','.join('%.17g' % v for v in row) + '\n')
+
+
+def open_csv(path: str):
+    """A context manager: the text file to write the CSV ``path`` to (exclusive temporary,
+    renamed over ``path`` on a clean exit, removed otherwise; see :mod:`.outputs`)."""
+    return outputs.atomic_file(path, 'w', encoding='ascii', newline='\n')
+
+
 def write_csv(path: str, t, displacement, velocity, force, power,
               extra: Sequence[tuple[str, np.ndarray]] = ()) -> None:
-    """Write the exchange CSV atomically (to ``path + '.tmp'``, then rename). ``extra`` adds
-    named columns after the MODEL.md ones."""
-    table = csv_table(t, displacement, velocity, force, power) + 0.0  # no "-0"
-    header = list(CSV_COLUMNS)
-    for name, col in extra:
-        header.append(name)
+    """Write the exchange CSV atomically (see :func:`open_csv`). ``extra`` adds named columns
+    after the exchange format's."""
+    table = csv_table(t, displacement, velocity, force, power)
+    for _, col in extra:
         table = np.hstack([table, np.asarray(col, dtype=float).reshape(-1, 1)])
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    tmp = path + '.tmp'
-    with open(tmp, 'w', encoding='ascii', newline='\n') as fh:
-        fh.write(','.join(header) + '\n')
-        for row in table:
-            fh.write(','.join('%.17g' % v for v in row) + '\n')
-    os.replace(tmp, path)
+    with open_csv(path) as fh:
+        fh.write(csv_header([name for name, _ in extra]))
+        write_rows(fh, table)
 
 
 def read_csv(path: str) -> tuple[list[str], np.ndarray]:
@@ -95,7 +108,14 @@ def lock_text(t, lock_torque, static_lock_torque: float, lower_first_axis: str) 
 
 def plot(path: str, t, force, power, title: str = '') -> None:
     """Forces and powers of the lower (A, B, C) and upper (D, E, F) module over time, as the
-    paper's Figs. 4-11 show them, written to a PNG."""
+    paper's Figs. 4-11 show them, written to ``path`` (format from its extension, png when
+    it has none) through an exclusive temporary."""
+    with outputs.atomic_path(path) as tmp:
+        save_plot(tmp, plot_format(path), t, force, power, title)
+
+
+def save_plot(file, fmt: str, t, force, power, title: str = '') -> None:
+    """The figure of :func:`plot`, saved to ``file`` (a path or a file object) in ``fmt``."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -121,7 +141,26 @@ def plot(path: str, t, force, power, title: str = '') -> None:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        fig.savefig(file, dpi=110, format=fmt)
+    finally:
+        plt.close(fig)
+
+
+def plot_format(path: str) -> str:
+    """The image format of a plot path: its extension (``png`` when it has none)."""
+    return Path(path).suffix[1:].lower() or 'png'
+
+
+def check_plot_path(path: str) -> None:
+    """Refuse a plot path whose extension matplotlib cannot write (before any work is done):
+    :class:`outputs.OutputError` naming the path and the formats."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if plot_format(path) not in formats:
+        raise outputs.OutputError(f'{path}: cannot write a plot in format '
+                                  f'{plot_format(path)!r}; use one of '
+                                  + ', '.join(sorted(formats)))

@@ -21,20 +21,29 @@ SCENARIOS: dict[str, tuple[float, float, float, float, float, float]] = {
     'vertical_yaw': (0.0, 0.0, 0.15, 0.0, 0.0, math.pi / 36),
     'x_roll': (0.05, 0.0, 0.0, math.pi / 12, 0.0, 0.0),
 }
-"""Amplitudes of the three scenarios (MODEL.md table; paper Figs. 4-7 and 8-11)."""
+"""Amplitudes of the three scenarios (doc/model.md, "Scenarios"; paper Figs. 4-7 and 8-11)."""
 
 PERIOD_S = 3.0
 """Duration of the paper's motion, s: s(t) goes from 0 (t = 0) to 2 (t = 3 s)."""
 
 
-def time_grid(dt: float = 0.01, duration: float = PERIOD_S) -> np.ndarray:
-    """Times t = i dt, i = 0 .. round(duration / dt), exactly (s)."""
+def sample_count(dt: float, duration: float) -> int:
+    """Number of samples of :func:`time_grid`: round(duration / dt) + 1. ValueError naming
+    dt or duration for a value that is not a positive (dt) or non-negative (duration) finite
+    number of seconds, or when duration / dt overflows."""
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f'dt must be a positive number of seconds, got {dt!r}')
     if not (math.isfinite(duration) and duration >= 0):
         raise ValueError(f'duration must be a non-negative number of seconds, got {duration!r}')
-    n = int(round(duration / dt))
-    return np.arange(n + 1) * dt
+    ratio = duration / dt
+    if not math.isfinite(ratio):
+        raise ValueError(f'duration / dt = {duration!r} / {dt!r} overflows')
+    return int(round(ratio)) + 1
+
+
+def time_grid(dt: float = 0.01, duration: float = PERIOD_S) -> np.ndarray:
+    """Times t = i dt, i = 0 .. round(duration / dt), exactly (s)."""
+    return np.arange(sample_count(dt, duration)) * dt
 
 
 def profile(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

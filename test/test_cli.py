@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import os
+import resource
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -138,3 +141,144 @@ def test_installed_console_script(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert read_csv(str(csv))[1].shape == (301, 26)
+
+
+# ------------------------------------------------------------------------------------------
+# hostile params files, outputs, signals
+
+def _laughs() -> str:
+    """A 1 KB params file whose aliases expand to 6 * 9^8 (about 260 million) strings."""
+    names = 'abcdefghi'
+    lines = ['/**:', '  ros__parameters:', '    a: &a ["lol", "lol", "lol", "lol", "lol", "lol"]']
+    for prev, name in zip(names, names[1:]):
+        lines.append(f'    {name}: &{name} [' + ', '.join([f'*{prev}'] * 9) + ']')
+    return '\n'.join(lines + ['    inertia:', '      cylinder_mass: *i', ''])
+
+
+BILLION_LAUGHS = _laughs()
+
+
+def test_billion_laughs_params_file_fails_at_once(tmp_path):
+    params = tmp_path / 'laughs.yaml'
+    params.write_text(BILLION_LAUGHS)
+    assert len(BILLION_LAUGHS) < 1024
+    out = tmp_path / 'never.csv'
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), '--params',
+                   str(params), timeout=60)
+    assert_one_line_error(proc, str(params), 'anchor')
+    assert not out.exists()
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out),
+                   '-p', 'gravity:=[&g 0.0, *g, -9.81]', timeout=60)
+    assert_one_line_error(proc, 'gravity', 'anchor')
+    assert not out.exists()
+
+
+def test_long_runs_are_refused_up_front(tmp_path):
+    out = tmp_path / 'never.csv'
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), '--duration', '1e6')
+    assert_one_line_error(proc, '--duration 1e+06', '100000001 samples', '1000000')
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), '--dt', '1e-320')
+    assert_one_line_error(proc, 'dt', '1e-320')
+    assert not out.exists()
+
+
+def test_misspelled_key_names_it_and_the_closest_name(tmp_path):
+    params = tmp_path / 'typo.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    inertia:\n      cylindre_mass: 2.0\n')
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(tmp_path / 'x.csv'),
+                   '--params', str(params))
+    assert_one_line_error(proc, 'inertia.cylindre_mass', "did you mean 'inertia.cylinder_mass'",
+                          str(params))
+
+
+def test_outputs_are_never_inputs(tmp_path):
+    params = tmp_path / 'p.yaml'
+    text = '/**:\n  ros__parameters:\n    inertia:\n      cylinder_mass: 1.0\n'
+    params.write_text(text)
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(params), '--params',
+                   str(params))
+    assert_one_line_error(proc, str(params), 'input')
+    assert params.read_text() == text
+    out = tmp_path / 'o.csv'
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), '--plot', str(out))
+    assert_one_line_error(proc, str(out), 'twice')
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), '--plot',
+                   str(tmp_path / 'o.nope'))
+    assert_one_line_error(proc, 'o.nope', 'png')
+    assert not out.exists()
+
+
+def _leftovers(directory: Path, keep=()) -> list:
+    return sorted(p.name for p in directory.iterdir() if p.name not in keep)
+
+
+def test_symlinks_are_never_written_through(tmp_path):
+    victim = tmp_path / 'victim.txt'
+    victim.write_text('precious\n')
+    out = tmp_path / 'o.csv'
+    (tmp_path / 'o.csv.tmp').symlink_to(victim)       # the old fixed temporary name
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert victim.read_text() == 'precious\n'
+    assert (tmp_path / 'o.csv.tmp').is_symlink()
+    assert read_csv(str(out))[1].shape == (301, 26)
+    assert _leftovers(tmp_path) == ['o.csv', 'o.csv.tmp', 'victim.txt']
+    # a symlink at the target itself is refused, the file it points to untouched
+    link = tmp_path / 'l.csv'
+    link.symlink_to(victim)
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(link))
+    assert_one_line_error(proc, str(link), 'symbolic link')
+    assert victim.read_text() == 'precious\n' and link.is_symlink()
+    png = tmp_path / 'p.png'
+    png.symlink_to(victim)
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(tmp_path / 'q.csv'),
+                   '--plot', str(png))
+    assert_one_line_error(proc, str(png), 'symbolic link')
+    assert victim.read_text() == 'precious\n'
+    assert _leftovers(tmp_path) == ['l.csv', 'o.csv', 'o.csv.tmp', 'p.png', 'victim.txt']
+
+
+@pytest.mark.parametrize('signum, status', [(signal.SIGTERM, 128 + signal.SIGTERM),
+                                            (signal.SIGINT, 130)], ids=['TERM', 'INT'])
+def test_a_signal_during_a_long_run_leaves_no_temporary(tmp_path, signum, status):
+    out = tmp_path / 'long.csv'
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, '-m', 'hybrid_robot_dynamics', 'simulate',
+                             '--scenario', 'general', '--csv', str(out), '--dt', '1e-5',
+                             '--duration', '9.99'], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    try:
+        deadline = time.monotonic() + 60.0
+        while not _leftovers(tmp_path) and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.01)
+        tmp = _leftovers(tmp_path)
+        assert len(tmp) == 1 and tmp[0].startswith('.long.csv.'), tmp
+        time.sleep(0.2)     # inside the writing loop
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == status, (proc.returncode, err)
+    assert 'Traceback' not in err and len(err.strip().splitlines()) <= 1, err
+    assert _leftovers(tmp_path) == []
+
+
+def test_a_failing_write_leaves_no_temporary(tmp_path):
+    """A file-size limit (as a full disk would) hits the CSV half-way: one line naming the
+    path, status 2, no temporary and no target left."""
+    out = tmp_path / 'big.csv'
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONDONTWRITEBYTECODE='1')
+    proc = subprocess.run([sys.executable, '-m', 'hybrid_robot_dynamics', 'simulate',
+                           '--scenario', 'general', '--csv', str(out), '--dt', '0.001'],
+                          capture_output=True, text=True, timeout=120, env=env, cwd=ROOT,
+                          preexec_fn=limit)
+    assert_one_line_error(proc, str(out), 'too large')
+    assert _leftovers(tmp_path) == []

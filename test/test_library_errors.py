@@ -446,3 +446,57 @@ def test_statuses_across_chunks():
     assert [status.error(i).sample for i in bad] == bad
     assert all(status.error(i).field == 'velocity' for i in bad)
     assert status.error(0) is None and np.isfinite(res.force[~np.isin(np.arange(n), bad)]).all()
+
+
+# ------------------------------------------------------------------------------------------
+# hostile values in messages
+
+class _Counted:
+    """An element that counts how often it is rendered."""
+
+    calls = 0
+
+    def __repr__(self):
+        _Counted.calls += 1
+        return 'x'
+
+
+def test_a_huge_nested_value_is_quoted_at_a_bounded_cost():
+    """The message quotes the value up to about 200 characters and renders only what it
+    quotes: a list of a million elements renders a few, a list nested deeper than the
+    recursion limit does not recurse, and the whole stays one short line."""
+    _Counted.calls = 0
+    wide = [_Counted() for _ in range(1_000_000)]
+    deep = []
+    inner = deep
+    for _ in range(100_000):
+        inner.append([])
+        inner = inner[0]
+    shared = [1.5]
+    for _ in range(64):         # 2^64 leaves if rendered whole
+        shared = [shared, shared]
+    for value in (wide, deep, shared, {'k' * 10**6: wide}, 'v' * 10**7, b'b' * 10**7,
+                  10 ** 5000):
+        err = ParameterError('gravity', value, 'expected 3 values')
+        text = str(err)
+        assert text.startswith('gravity: expected 3 values (value: '), text[:300]
+        assert len(text) <= 300 and '\n' not in text, text[:400]
+        assert err.value is value
+    assert _Counted.calls < 100, _Counted.calls
+    with pytest.raises(ParameterError) as info:
+        params.coerce('gravity', wide)
+    assert 'expected 3 values, got 1000000' in str(info.value) and len(str(info.value)) < 400
+    # a long field name is cut as well
+    assert len(str(ParameterError('n' * 10**6, 1.0, 'unknown parameter'))) < 300
+
+
+def test_a_billion_laughs_params_file_is_refused(tmp_path):
+    import test_cli
+    path = tmp_path / 'laughs.yaml'
+    path.write_text(test_cli.BILLION_LAUGHS)
+    with pytest.raises(ParameterError) as info:
+        params.load_params_file(str(path))
+    assert str(path) in str(info.value) and 'anchor' in str(info.value)
+    with pytest.raises(ParameterError) as info:
+        params.parse_override('gravity:=[*g, 0.0, -9.81]')
+    assert info.value.field == 'gravity' and 'alias' in str(info.value)
