@@ -260,10 +260,13 @@ def build_model(overrides: Mapping[str, Any] | None = None,
     stroke[stroke[:, 0] == 0.0, 0] = -math.inf  # 0: no bound beyond the cylinder
     stroke[stroke[:, 1] == 0.0, 1] = math.inf
     for k in range(6):
+        # equal nonzero bounds would leave the actuator no stroke at all: refused, never read
+        # as "no limit" (only 0 disables a bound)
         if stroke[k, 0] >= stroke[k, 1]:
             raise ParameterError('limits.stroke_min', list(p['limits.stroke_min']),
                                  f'not below limits.stroke_max for leg {LEG_NAMES[k]} '
-                                 f'({stroke[k, 0]:g} >= {stroke[k, 1]:g})')
+                                 f'({stroke[k, 0]:g} >= {stroke[k, 1]:g}): the allowed '
+                                 'stroke would be empty (0 disables a bound)')
     speed = _per_leg(p, 'limits.max_speed')
     force = _per_leg(p, 'limits.max_force')
     speed[speed == 0.0] = math.inf

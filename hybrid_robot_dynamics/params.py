@@ -118,11 +118,13 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
               'gravitational acceleration in the base frame', length=3),
     ParamSpec('limits.stroke_min', DOUBLE_ARRAY, [0.0], 'm',
               'lowest allowed actuator displacement lambda, shared (1 value) or per leg A..F '
-              '(6 values); 0 means no bound beyond the cylinder (lambda >= -l1)',
-              length=(1, 6)),
+              '(6 values); 0 means no bound beyond the cylinder (lambda >= -l1); a nonzero '
+              'bound must be below the leg\'s limits.stroke_max (equal nonzero bounds, an '
+              'empty stroke, are refused)', length=(1, 6)),
     ParamSpec('limits.stroke_max', DOUBLE_ARRAY, [0.0], 'm',
               'highest allowed actuator displacement lambda, shared or per leg; 0 means no '
-              'bound beyond the cylinder (lambda <= l2 - l1)', length=(1, 6)),
+              'bound beyond the cylinder (lambda <= l2 - l1); both 0 means no stroke limit',
+              length=(1, 6)),
     ParamSpec('limits.max_speed', DOUBLE_ARRAY, [0.0], 'm/s',
               'largest allowed actuator speed |v|, shared or per leg; 0 means no limit',
               low=0.0, length=(1, 6)),
