@@ -100,7 +100,7 @@ class DynamicsResult:
     ``force`` f (N, 6) N (> 0 pushes the leg longer); ``power`` P = f v (N, 6) W;
     ``min_singular_value`` (N,) and ``condition`` (N,) of the normalised twist Jacobian
     (angular columns divided by the platform radius r); ``lock_torque`` tau_lock (N,) N m,
-    the moment about +z the translation lock exerts on the lower platform (MODEL.md; zero
+    the moment about +z the translation lock exerts on the lower platform (doc/model.md; zero
     when ``geometry.lower_first_axis`` is ``tangential``, whose legs hold the yaw)."""
 
     displacement: np.ndarray

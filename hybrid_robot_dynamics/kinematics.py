@@ -1,6 +1,6 @@
 """Position-level kinematics: joint positions, leg axes, actuator displacements, Jacobians.
 
-Frames and names (written once here, used everywhere; MODEL.md is the reference):
+Frames and names (written once here, used everywhere; doc/model.md is the reference):
 
 * Base frame O, z up (ROS ``base_link`` by default). Every vector in this library is
   expressed in the base frame unless its name says otherwise.

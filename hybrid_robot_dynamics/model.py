@@ -4,7 +4,7 @@ A :class:`RobotModel` is built once from a complete, validated parameter set
 (:func:`build_model`) and never changes; a parameter change builds a new model and the caller
 swaps it in whole. Lengths in m, masses in kg, inertias in kg m^2, angles in rad.
 
-Derived constants (MODEL.md): tan(delta) = r sin(nu) / (R - r cos(nu)),
+Derived constants (doc/model.md): tan(delta) = r sin(nu) / (R - r cos(nu)),
 tan(beta) = h sin(delta) / (r sin(nu)), L0 = h / sin(beta), l1 = L0 - l3.
 """
 

@@ -1,4 +1,4 @@
-"""Actuator limits and the singularity margin (issue 5): statuses, priority, batch == single,
+"""Actuator limits and the singularity margin: statuses, priority, batch == single,
 clamping, parameter validation and the wording of a violation.
 
 The documented contract (limits.py, params.py, README):
@@ -288,7 +288,7 @@ def test_the_settings_cover_every_kind():
 
 def test_real_static_forces_against_force_limits():
     """At home at rest the lower legs push 66.031 N and the upper ones pull 2.5935 N
-    (MODEL.md): a 50 N shared limit is broken first by leg A, with the value |f_A|; a
+    (doc/model.md): a 50 N shared limit is broken first by leg A, with the value |f_A|; a
     per-leg limit of 2 N on leg D alone is broken by D, value |f_D|; and a broken force limit
     outranks a broken margin."""
     home = PlatformState.at_rest([[0.0, 0.0, 0.8]], [[0.0, 0.0, 0.0, 1.0]])

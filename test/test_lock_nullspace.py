@@ -1,5 +1,5 @@
-"""The translation lock's moment tau_lock by the force-free route (issue 5, MODEL.md "The lower
-module's vertical-axis singularity").
+"""The translation lock's moment tau_lock by the force-free route (doc/model.md, "The lock
+moment").
 
 With vertical first U-joint axes the lower platform has one more coordinate than the six
 actuators fix: its yaw psi about the vertical through G. In the seven coordinates
@@ -64,7 +64,7 @@ TAU_RTOL_OF_PEAK = 1e-7      # of the peak |tau_lock| (see the module docstring)
 BALANCE_RTOL_OF_PEAK = 1e-8  # of the peak |F7|
 NULL_DIRECTION_TOL = 1e-9    # |d lambda / d epsilon| along d, m per unit of |d|
 RANK_FLOOR = 0.05            # smallest singular value of J7 must clearly exceed this
-HOME_TAU_NM = -13.54         # issue 5 / brief: the paper robot at rest at home (rounded)
+HOME_TAU_NM = -13.54         # doc/model.md: the paper robot at rest at home (rounded)
 
 
 # ------------------------------------------------------------------------------------------
@@ -233,7 +233,7 @@ def test_lock_torque_equals_the_null_space_route_at_rest(case, pose):
 
 
 def test_lock_torque_at_rest_at_home_is_not_zero():
-    """MODEL.md: not zero, not even at rest. At home the paper robot's lock holds about
+    """doc/model.md: not zero, not even at rest. At home the paper robot's lock holds about
     -13.54 N m (derived here by the null-space route, compared with the library, and only then
     with the rounded figure)."""
     robot = rm.RefRobot()

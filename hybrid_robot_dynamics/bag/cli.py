@@ -177,14 +177,14 @@ def add_parsers(sub) -> None:
                         description='Read the setpoints of BAG without DDS, compute the '
                                     'node\'s outputs in batches and write them to the bag '
                                     'OUT_BAG (actuator_forces, actuator_powers, '
-                                    'actuator_states, lock_torque); optionally the MODEL.md '
+                                    'actuator_states, lock_torque); optionally the exchange '
                                     'CSV with a tau_lock column. Limits (-p limits.*) are '
                                     'handled by -p limits.on_violation:=reject (default: '
                                     'such setpoints are rejected) or :=clamp, as the node '
                                     'does.')
     pr.add_argument('bag', metavar='BAG')
     pr.add_argument('-o', '--output', required=True, metavar='OUT_BAG')
-    pr.add_argument('--csv', metavar='OUT.csv', help='also write the MODEL.md CSV '
+    pr.add_argument('--csv', metavar='OUT.csv', help='also write the exchange CSV '
                                                      '(t = header.stamp in seconds)')
     _model_args(pr)
     pr.add_argument('--setpoint-topic', default='/setpoint', metavar='TOPIC',

@@ -12,7 +12,7 @@ rest are processed.
 Limits (``limits.*``) are handled as the node does by ``limits.on_violation``: ``reject``
 counts a sample beyond a limit as rejected (reason: the violation's ``describe()``);
 ``clamp`` writes its forces clamped to ``limits.max_force`` (powers = clamped f * v, effort =
-clamped f) and counts it as clamped. The optional CSV is MODEL.md's plus a ``tau_lock``
+clamped f) and counts it as clamped. The optional CSV is doc/model.md's plus a ``tau_lock``
 column.
 """
 

@@ -1,7 +1,7 @@
 """Setpoint messages (``trajectory_msgs/msg/MultiDOFJointTrajectory``) -> platform states,
 in batches, with the node's validation rules.
 
-The message (issue 3): ``joint_names`` holds ``lower_platform`` and ``upper_platform`` in any
+The message: ``joint_names`` holds ``lower_platform`` and ``upper_platform`` in any
 order; ``points[0]`` gives for each joint its pose, twist and acceleration in the base frame
 (``header.frame_id`` = the base frame). Empty ``velocities`` or ``accelerations`` mean zero.
 A setpoint is rejected (with a reason naming the field and value) for: another frame id,

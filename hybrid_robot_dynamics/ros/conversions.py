@@ -15,7 +15,7 @@ Setpoint layout (``trajectory_msgs/msg/MultiDOFJointTrajectory``, base frame, SI
   acceleration linear G_ddot, angular 0;
 * ``upper_platform``: translation H = G + (0, 0, h), rotation q_base_upper (x, y, z, w); twist
   linear G_dot (H moves with G), angular omega; acceleration linear G_ddot, angular eps
-  (all in the base frame, MODEL.md);
+  (all in the base frame, doc/model.md);
 * empty ``velocities`` / ``accelerations`` mean zero (quasi-static feedforward).
 
 Outputs: six values in the actuator order A..F (:data:`ACTUATOR_NAMES`).

@@ -9,7 +9,7 @@ It starts the installed ``inverse_dynamics_node`` (``--params-file`` the install
 ``config/hybrid_robot.yaml``), waits until its outputs are matched, starts
 ``setpoint_publisher`` (scenario general, loop false, rate_hz 100.0, waiting for the node's
 subscription), collects ``actuator_states``, ``actuator_powers`` and ``lock_torque`` for the
-whole pass (301 samples at 100 Hz), writes the MODEL.md CSV (t = setpoint stamp - first
+whole pass (301 samples at 100 Hz), writes the exchange CSV (t = setpoint stamp - first
 stamp) with ``tau_lock`` last, the plot and the summary, checks the forces and tau_lock
 against the library, and stops both with SIGINT.
 Exit status 0 on success.
