@@ -546,7 +546,7 @@ class DynamicsStatus:
     ``code`` (N,) int8: 0 for ok, else the first check the sample fails (index into
     :data:`STATUS_NAMES`); ``index`` (N,) int8: the state field, the leg (0..5) or the block
     (0 legs A-C, 1 legs D-F) the check names, -1 where ok; ``value`` (N,): the value it
-    judged (NaN where ok). :meth:`error` gives the same :class:`HybridRobotError` the
+    judged (NaN where ok or meaningless). :meth:`error` gives the same :class:`HybridRobotError` the
     one-sample path raises for that sample, with the batch's sample index.
     """
 
@@ -650,7 +650,7 @@ def _assemble(o: _Ops, model: RobotModel, check, Gx, Gy, Gz, vGx, vGy, vGz, aGx,
             fin = isfinite(comps[0])
             for c in comps[1:]:
                 fin = fin & isfinite(c)
-            check(lnot(fin), NOT_FINITE, f, 0.0)
+            check(lnot(fin), NOT_FINITE, f, math.nan)
     qn = sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     check(abs(qn - 1.0) > QUATERNION_NORM_TOL, NOT_UNIT_QUATERNION, 3, qn)
     qx = qx / qn
@@ -751,7 +751,7 @@ def _assemble(o: _Ops, model: RobotModel, check, Gx, Gy, Gz, vGx, vGy, vGz, aGx,
 
     # 8. the outputs: six finite values each (one sum, as in step 1)
     check(lnot(isfinite(f0 + f1 + f2 + f3 + f4 + f5 + vA + vB + vC + vD + vE + vF + P[0] + P[1]
-                        + P[2] + P[3] + P[4] + P[5] + tau + cond)), OVERFLOW, -1, 0.0)
+                        + P[2] + P[3] + P[4] + P[5] + tau + cond)), OVERFLOW, -1, math.nan)
     return lam, (vA, vB, vC, vD, vE, vF), (f0, f1, f2, f3, f4, f5), P, smin, cond, tau
 
 
