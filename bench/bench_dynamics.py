@@ -3,7 +3,8 @@
 
 Prints the figures, the command that made them, and, last, one JSON line with
 ``single_sample_us_median``, ``batch_samples_per_s`` and ``solve6_us_median`` (plus the
-ratios). Usage: ``.venv/bin/python bench/bench_dynamics.py [--batch 100000] [--repeats 7]``.
+ratios, and the rate of ``inverse_dynamics_status`` on a batch with 1 % bad samples).
+Usage: ``.venv/bin/python bench/bench_dynamics.py [--batch 100000] [--repeats 7]``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from hybrid_robot_dynamics import build_model, inverse_dynamics, inverse_dynamics_one  # noqa: E402
+from hybrid_robot_dynamics import (build_model, inverse_dynamics,  # noqa: E402
+                                   inverse_dynamics_one, inverse_dynamics_status)
+from hybrid_robot_dynamics.dynamics import PlatformState  # noqa: E402
 from hybrid_robot_dynamics.trajectories import scenario_state, time_grid  # noqa: E402
 
 
@@ -61,6 +64,14 @@ def main() -> int:
     batch_s = min(_timed(lambda: inverse_dynamics(model, state)) for _ in range(args.repeats))
     batch_rate = args.batch / batch_s
     solve_rate = args.batch / batch_solve_s
+    # one sample in a hundred bad (NaN velocity): every sample still gets its status
+    vel = state.velocity.copy()
+    vel[::100, 0] = np.nan
+    damaged = PlatformState(state.position, vel, state.acceleration, state.quaternion,
+                            state.angular_velocity, state.angular_acceleration)
+    status_s = min(_timed(lambda: inverse_dynamics_status(model, damaged))
+                   for _ in range(args.repeats))
+    status_rate = args.batch / status_s
 
     cmd = 'python ' + ' '.join([os.path.relpath(__file__)] + sys.argv[1:])
     print(f'command: {cmd}')
@@ -72,6 +83,8 @@ def main() -> int:
     print(f'batch of {args.batch} (inverse_dynamics): {batch_rate:12,.0f} samples/s '
           f'({1e6 / batch_rate:.3f} us/sample) = {batch_s / batch_solve_s:5.2f} x the time '
           f'of a batched 6x6 np.linalg.solve per sample ({solve_rate:,.0f} solves/s)')
+    print(f'batch of {args.batch} with 1 % bad samples (inverse_dynamics_status): '
+          f'{status_rate:12,.0f} samples/s')
     print(json.dumps({
         'single_sample_us_median': round(single, 3),
         'batch_samples_per_s': round(batch_rate),
@@ -79,6 +92,7 @@ def main() -> int:
         'single_over_solve6': round(single / solve6, 3),
         'batch_solve6_per_s': round(solve_rate),
         'batch_time_over_batched_solve': round(batch_s / batch_solve_s, 3),
+        'batch_status_1pct_bad_samples_per_s': round(status_rate),
     }))
     return 0
 

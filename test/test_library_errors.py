@@ -500,3 +500,20 @@ def test_a_billion_laughs_params_file_is_refused(tmp_path):
     with pytest.raises(ParameterError) as info:
         params.parse_override('gravity:=[*g, 0.0, -9.81]')
     assert info.value.field == 'gravity' and 'alias' in str(info.value)
+
+
+def test_nothing_is_patched_onto_a_model():
+    """Every derived constant exists when the model is built: computing with a model adds
+    nothing to it (its attributes are its dataclass fields, before and after)."""
+    from hybrid_robot_dynamics import limits
+    for overrides in ({}, {'geometry.lower_first_axis': 'tangential',
+                           'limits.max_force': [100.0]}):
+        model = build_model(overrides)
+        fields = {f.name for f in dataclasses.fields(model)}
+        assert set(vars(model)) == fields
+        d = _good()
+        res = inverse_dynamics(model, PlatformState(**d))
+        one = inverse_dynamics_one(model, *_single(d))
+        limits.check_limits(model, res)
+        limits.check_limits_one(model, one)
+        assert set(vars(model)) == fields
