@@ -865,6 +865,13 @@ def inverse_dynamics_status(model: RobotModel, state: PlatformState
     samples are unaffected. Only a malformed state as a whole (a field of the wrong shape or
     sample count) raises :class:`StateError`.
     """
+    return _batch(model, state, stop_at_error=False)
+
+
+def _batch(model: RobotModel, state: PlatformState, stop_at_error: bool
+           ) -> tuple[DynamicsResult, DynamicsStatus]:
+    """The batch path; with ``stop_at_error`` it stops after the first chunk with a bad
+    sample (the outputs and statuses after that chunk are then unset)."""
     arrays = _state_arrays(state)
     n = arrays[0].shape[0]
     out = [np.empty((n, 6)) for _ in range(4)] + [np.empty(n), np.empty(n), np.empty(n)]
@@ -887,6 +894,8 @@ def inverse_dynamics_status(model: RobotModel, state: PlatformState
             code[start:stop] = checks.code
             index[start:stop] = checks.index
             value[start:stop] = checks.value
+            if stop_at_error and checks.code.any():
+                break
     bad = code != OK
     if bad.any():
         for o in out:
@@ -900,10 +909,11 @@ def inverse_dynamics(model: RobotModel, state: PlatformState) -> DynamicsResult:
     Raises, for the first bad sample, the error :func:`inverse_dynamics_one` raises for it
     (with its index in the batch): :class:`StateError` for malformed input,
     :class:`WorkspaceError` for a pose outside the workspace (naming the sample and leg), and
-    :class:`SingularConfigurationError` for a singular pose. :func:`inverse_dynamics_status`
-    gives every sample's status instead.
+    :class:`SingularConfigurationError` for a singular pose. It stops at the first chunk of
+    :data:`BATCH_CHUNK` samples that holds a bad one; :func:`inverse_dynamics_status` goes on
+    and gives every sample's status.
     """
-    result, status = inverse_dynamics_status(model, state)
+    result, status = _batch(model, state, stop_at_error=True)
     err = status.first_error()
     if err is not None:
         raise err
