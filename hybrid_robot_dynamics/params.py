@@ -22,6 +22,7 @@ from .errors import ParameterError
 DOUBLE = 'double'
 DOUBLE_ARRAY = 'double_array'
 STRING = 'string'
+INTEGER = 'integer'
 
 
 @dataclass(frozen=True)
@@ -135,6 +136,10 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
               'below 1e-6 are always refused as singular)', low=0.0),
 )
 
+MAX_POINTS_DEFAULT = 100
+"""Default of ``max_points``: measured, the node decodes, checks and computes a setpoint of
+this many points in about 1 ms (a 1 kHz control period)."""
+
 NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('base_frame', STRING, 'base_link', '',
               'frame id setpoints must carry and outputs are expressed in', read_only=True),
@@ -148,6 +153,11 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'a sample beyond a limit (limits.*): "reject" (publish nothing, diagnostics '
               'ERROR) or "clamp" (forces clamped to limits.max_force, diagnostics WARN)',
               choices=('reject', 'clamp')),
+    ParamSpec('max_points', INTEGER, MAX_POINTS_DEFAULT, '',
+              'most points a setpoint may carry; a longer one is rejected from the CDR length '
+              'of its points before anything is decoded (the default keeps one setpoint '
+              'within a 1 ms control period: the node decodes, checks and computes about '
+              'that many points in 1 ms)', low=1, high=1_000_000),
 )
 
 MODEL_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in MODEL_PARAMETERS)
@@ -198,6 +208,20 @@ def coerce(name: str, value: Any) -> Any:
         return value
     if p.type == DOUBLE:
         return _check_number(p, name, value)
+    if p.type == INTEGER:
+        if isinstance(value, bool) or not isinstance(value, int):
+            try:
+                import numpy as np
+                ok = isinstance(value, np.integer)
+            except ImportError:  # pragma: no cover - numpy is a hard dependency
+                ok = False
+            if not ok:
+                raise ParameterError(name, value, 'expected an integer, got '
+                                     + type(value).__name__)
+        x = int(value)
+        if (p.low is not None and x < p.low) or (p.high is not None and x > p.high):
+            raise ParameterError(name, value, f'must be {p.range_text()}')
+        return x
     # DOUBLE_ARRAY
     if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
         raise ParameterError(name, value, f'expected an array of {p.length} numbers')

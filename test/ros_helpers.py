@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from hybrid_robot_dynamics import default_model, inverse_dynamics_one, scenario_state
-from hybrid_robot_dynamics.ros import conversions as conv
+import msg_helpers as conv
 
 PKG = 'hybrid_robot_dynamics'
 ROOT = pathlib.Path(__file__).resolve().parents[1]

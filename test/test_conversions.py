@@ -1,5 +1,6 @@
-"""Pure tests of :mod:`hybrid_robot_dynamics.ros.conversions` and
-:mod:`hybrid_robot_dynamics.ros.parameters` (message objects, no DDS, no node)."""
+"""Pure tests of the setpoint validator (:mod:`hybrid_robot_dynamics.codec.setpoint`) on
+message objects, of the output checks (:mod:`hybrid_robot_dynamics.codec.encoder`) and of
+:mod:`hybrid_robot_dynamics.ros.parameters` (no DDS, no node)."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from hybrid_robot_dynamics import (HybridRobotError, SingularConfigurationError,
                                    WorkspaceError, build_model, default_model,
                                    inverse_dynamics, inverse_dynamics_one, scenario_state)
 from hybrid_robot_dynamics.params import MODEL_PARAMETERS, NODE_PARAMETERS
-from hybrid_robot_dynamics.ros import conversions as conv
+import msg_helpers as conv
 from hybrid_robot_dynamics.ros import parameters as rp
 
 MODEL = default_model()
@@ -28,7 +29,7 @@ SAMPLE = tuple(tuple(getattr(STATE, f)[1].tolist()) for f in STATE.FIELDS)
 
 
 def manual_message(sample=SAMPLE, swap=False):
-    """A setpoint built field by field, independently of conversions.setpoint_point."""
+    """A setpoint built field by field, independently of msg_helpers.setpoint_point."""
     G, vG, aG, q, w, e = sample
     lower, upper = Transform(), Transform()
     lower.translation.x, lower.translation.y, lower.translation.z = G
@@ -150,10 +151,6 @@ def test_state_of_several_points():
     for f in STATE.FIELDS:
         np.testing.assert_array_equal(getattr(state, f), getattr(STATE, f))
     assert points[2].time_from_start == Duration(sec=1, nanosec=250_000_000)
-    res = inverse_dynamics(MODEL, state)
-    traj = conv.actuator_trajectory(msg.header, res, [p.time_from_start for p in points])
-    assert len(traj.points) == 3 and list(traj.joint_names) == list(conv.ACTUATOR_NAMES)
-    assert traj.points[1].effort.tolist() == res.force[1].tolist()
 
 
 @pytest.mark.parametrize('err, field', [
@@ -176,27 +173,22 @@ def test_output_checks():
             conv.check_six_finite(bad, 'x')
 
 
-def test_fill_joint_state():
-    res = inverse_dynamics_one(MODEL, *SAMPLE)
-    js = conv.fill_joint_state(JointState(), Time(sec=3, nanosec=4), 'base_link', res)
-    assert list(js.name) == ['actuator_A', 'actuator_B', 'actuator_C', 'actuator_D',
-                             'actuator_E', 'actuator_F']
-    assert js.header.stamp == Time(sec=3, nanosec=4)
-    assert tuple(js.effort) == res.force and tuple(js.position) == res.displacement
-
-
 @pytest.mark.parametrize('spec', MODEL_PARAMETERS + NODE_PARAMETERS, ids=lambda s: s.name)
 def test_descriptors(spec):
     d = rp.descriptor(spec)
     assert d.name == spec.name and d.read_only == spec.read_only
     assert d.type == {'double': ParameterType.PARAMETER_DOUBLE,
                       'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
-                      'string': ParameterType.PARAMETER_STRING}[spec.type]
+                      'string': ParameterType.PARAMETER_STRING,
+                      'integer': ParameterType.PARAMETER_INTEGER}[spec.type]
     assert spec.description in d.description
     if spec.unit:
         assert f'[{spec.unit}]' in d.description
     if spec.type == 'double' and spec.low is not None:
         assert d.floating_point_range[0].from_value == spec.low
+    if spec.type == 'integer' and spec.low is not None:
+        assert d.integer_range[0].from_value == spec.low
+        assert d.integer_range[0].to_value == spec.high
 
 
 def test_integers_to_doubles():
@@ -213,15 +205,9 @@ def test_integers_to_doubles():
     assert out[2:] == given[2:]
 
 
-def test_lock_torque_message_and_clamped_results():
-    from geometry_msgs.msg import WrenchStamped
-
+def test_limit_errors_and_clamped_results():
     from hybrid_robot_dynamics.limits import check_limits_one, clamp_forces
     res = inverse_dynamics_one(MODEL, *SAMPLE)
-    msg = conv.fill_lock_torque(WrenchStamped(), Time(sec=3, nanosec=4), 'base_link',
-                                res.lock_torque)
-    assert msg.wrench.torque.z == res.lock_torque and msg.header.frame_id == 'base_link'
-    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 4)
     model = MODEL.with_overrides({'limits.max_force': [50.0]})
     v = check_limits_one(model, res)
     err = conv.LimitError(v, sample=2)
@@ -238,72 +224,3 @@ def test_lock_torque_message_and_clamped_results():
     assert np.array_equal(cb.power, cb.force * batch.velocity)
     with pytest.raises(conv.OutputError, match='lock_torque'):
         conv.check_result(res._replace(lock_torque=math.nan))
-
-
-# ---------------------------------------------------------------------------------------------
-# The node's fast path: the setpoint read straight from its CDR
-
-def _raw_cases():
-    """Serialized setpoints: good ones in both joint orders, quasi-static, and a spread of bad
-    or unusual ones (every kind must give the same answer as the deserializing path)."""
-    from rclpy.serialization import serialize_message
-
-    model = build_model()
-    state = scenario_state('general', np.linspace(0.0, 3.0, 24), model.h)
-    cases = []
-    for k in range(24):
-        sample = tuple(tuple(getattr(state, f)[k].tolist()) for f in state.FIELDS)
-        msg = conv.setpoint_message([conv.setpoint_point(*sample, model.h,
-                                                         dynamic=k % 4 != 1)],
-                                    'map' if k % 9 == 5 else 'base_link',
-                                    Time(sec=100 + k, nanosec=7 * k))
-        p = msg.points[0]
-        if k % 3 == 0:
-            msg.joint_names.reverse()
-            p.transforms.reverse()
-            p.velocities.reverse()
-            p.accelerations.reverse()
-        if k % 5 == 1:
-            p.transforms[0].rotation.x = 0.3
-        if k % 7 == 2 and p.velocities:
-            p.velocities = p.velocities[:1]
-        if k % 11 == 3:
-            msg.joint_names = ['lower_platform', 'middle_platform']
-        if k % 13 == 4:
-            msg.points = [p, p]
-        if k % 8 == 6:
-            p.accelerations[0].linear.z = math.nan
-        if k == 10:
-            msg.points = []
-        cases.append(serialize_message(msg))
-    return model, cases
-
-
-def test_raw_cdr_path_equals_the_deserializing_path():
-    from rclpy.serialization import deserialize_message
-
-    model, cases = _raw_cases()
-    kinds = set()
-    for data in cases:
-        msg = deserialize_message(data, MultiDOFJointTrajectory)
-        try:
-            full = conv.setpoint_sample(msg, 'base_link', model.h)
-        except HybridRobotError as err:
-            full = ('error', type(err), str(err))
-        try:
-            fast = conv.raw_setpoint_sample(data, 'base_link', model.h)
-        except HybridRobotError as err:
-            fast = ('error', type(err), str(err))
-        if fast is None:  # not the usual layout: the node deserializes instead
-            kinds.add('fallback')
-            assert len(msg.points) != 1 or msg.header.frame_id != 'base_link' or \
-                len(msg.points[0].velocities) not in (0, 2), msg
-            continue
-        if fast[0] == 'error':
-            kinds.add('error')
-            assert fast == full
-            continue
-        kinds.add('ok')
-        assert fast[:4] == full
-        assert fast[4] == (msg.header.stamp.sec, msg.header.stamp.nanosec)
-    assert kinds == {'ok', 'error', 'fallback'}, kinds

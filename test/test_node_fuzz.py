@@ -19,7 +19,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics_one, scenario_state
-from hybrid_robot_dynamics.ros import conversions as conv
+import msg_helpers as conv
 from ros_helpers import MODEL, SAMPLES, close, diag_value
 
 N_FUZZ = 10_000

@@ -16,7 +16,7 @@ import pytest
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics, inverse_dynamics_one, scenario_state
-from hybrid_robot_dynamics.ros import conversions as conv
+import msg_helpers as conv
 from ros_helpers import MODEL, SAMPLES, TIMES, WAIT_S, close, diag_value
 
 

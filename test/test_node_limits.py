@@ -20,7 +20,7 @@ from rclpy.parameter import Parameter
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics, inverse_dynamics_one, scenario_state
 from hybrid_robot_dynamics.limits import check_limits, check_limits_one, clamp_forces
-from hybrid_robot_dynamics.ros import conversions as conv
+import msg_helpers as conv
 from ros_helpers import MODEL, SAMPLES, TIMES, WAIT_S, close, diag_value
 
 K = 3  # general scenario at t = 0.75 s: |f_A| ~ 68 N

@@ -3,11 +3,10 @@
 Layers (imports go one way): :mod:`.errors`; :mod:`.layout` (``metadata.yaml``, QoS
 dictionaries); :mod:`.writer` / :mod:`.reader` (MCAP records, chunks, summary; no rclpy);
 :mod:`..msgtypes` (checked type names, ``ros2msg`` schema text and type hashes from the installed ``.msg`` files);
-:mod:`.cdr` (batch numpy CDR codec of the fixed layouts, rclpy per message as the fallback);
-:mod:`.setpoint` (setpoint messages -> :class:`~hybrid_robot_dynamics.PlatformState`);
+:mod:`..codec` (the setpoint codec and the output encoder, shared with the node; no rclpy);
 then the verbs :mod:`.process` and :mod:`.info` (no DDS) and :mod:`.record` and :mod:`.play`
 (rclpy). :mod:`.cli` registers the verbs on the package's command line.
 
-Only :mod:`.record`, :mod:`.play` and the rclpy fallback of :mod:`.cdr` import rclpy, and only
-when they run.
+Only :mod:`.record` and :mod:`.play` import rclpy, and only when they run. Nothing here
+imports :mod:`..ros`.
 """

@@ -86,7 +86,8 @@ def _process(args) -> int:
         rep = process.process_bag(args.bag, args.output, model,
                                   setpoint_topic=args.setpoint_topic, csv=args.csv,
                                   base_frame=base_frame, stderr=sys.stderr,
-                                  on_violation=node.get('limits.on_violation', 'reject'))
+                                  on_violation=node.get('limits.on_violation', 'reject'),
+                                  max_points=node.get('max_points'))
     except ERRORS as err:
         raise _cli_error(err) from err
     lines = rep.summary().splitlines()
@@ -97,7 +98,7 @@ def _process(args) -> int:
 
 
 def setpoint_default_frame() -> str:
-    from .setpoint import DEFAULT_BASE_FRAME
+    from ..interface import BASE_FRAME_DEFAULT as DEFAULT_BASE_FRAME
     return DEFAULT_BASE_FRAME
 
 

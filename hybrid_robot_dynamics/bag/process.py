@@ -1,7 +1,8 @@
 """``process``: a bag's setpoints through the inverse dynamics, offline, in batches.
 
-Reads the setpoint topic without DDS (numpy CDR decoding, rclpy only for messages whose layout
-differs), validates each setpoint as the node does, computes all outputs with the batch
+Reads the setpoint topic without DDS and without rclpy (the setpoint codec,
+:mod:`..codec.setpoint`: numpy in bulk, the same decoding and checks as the node), computes
+all outputs with the batch
 library, and writes a bag of the node's output topics (``/actuator_forces``,
 ``/actuator_powers``, ``/actuator_states``, ``/lock_torque``), each message at its setpoint's
 log time, the JointState and the WrenchStamped stamped with the setpoint's ``header.stamp``.
@@ -12,8 +13,8 @@ rest are processed.
 Limits (``limits.*``) are handled as the node does by ``limits.on_violation``: ``reject``
 counts a sample beyond a limit as rejected (reason: the violation's ``describe()``);
 ``clamp`` writes its forces clamped to ``limits.max_force`` (powers = clamped f * v, effort =
-clamped f) and counts it as clamped. The optional CSV is MODEL.md's plus a ``tau_lock``
-column.
+clamped f) and counts it as clamped. The optional CSV is the exchange format of
+``doc/model.md`` plus a ``tau_lock`` column.
 """
 
 from __future__ import annotations
@@ -28,28 +29,63 @@ from typing import Callable, TextIO
 
 import numpy as np
 
-from ..dynamics import DynamicsResult, inverse_dynamics
+from .. import interface
+from ..codec import setpoint as setpoint_codec
+from ..codec.encoder import OutputEncoder as CdrEncoder
+from ..codec.encoder import batch_finite
+from ..dynamics import DynamicsResult, PlatformState, inverse_dynamics
 from ..errors import HybridRobotError
 from ..limits import check_limits, clamp_forces, has_limits
-from ..model import LEG_NAMES, RobotModel
-from . import cdr, setpoint
+from ..model import RobotModel
+from ..params import spec as param_spec
 from .errors import BagExistsError
 from .reader import BagReader
 from .writer import BagWriter, message_block_dtype
 
-FORCES_TOPIC = '/actuator_forces'
-POWERS_TOPIC = '/actuator_powers'
-STATES_TOPIC = '/actuator_states'
-LOCK_TOPIC = '/lock_torque'
-FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
-ON_VIOLATION = ('reject', 'clamp')
-JOINT_NAMES = tuple(f'actuator_{leg}' for leg in LEG_NAMES)
+SETPOINT_TOPIC = interface.bag_topic(interface.SETPOINT)
+OUTPUT_TOPICS = tuple(interface.bag_topic(t) for t in interface.NODE_OUTPUTS)
+"""The bag topics of the node's per-sample outputs, in publishing order: forces, powers,
+states, lock torque."""
 BATCH = 32768
 """Setpoints computed per library call (several chunks are gathered to this size)."""
 MAX_REPORTED = 10
 """How many rejected setpoints are listed by index and reason."""
+
+
+@dataclass
+class Setpoints:
+    """Valid setpoints of a batch: their message ``index`` (within the topic), bag
+    ``log_time`` and ``publish_time`` (ns), ``stamp_ns`` (header stamp) and the
+    :class:`PlatformState` (point 0 of each)."""
+
+    index: np.ndarray
+    log_time: np.ndarray
+    publish_time: np.ndarray
+    stamp_ns: np.ndarray
+    state: PlatformState
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def take(self, mask) -> 'Setpoints':
+        st = self.state
+        return Setpoints(self.index[mask], self.log_time[mask], self.publish_time[mask],
+                         self.stamp_ns[mask],
+                         PlatformState(*(getattr(st, f)[mask] for f in PlatformState.FIELDS)))
+
+
+def decode_setpoints(arrays, first_index: int, h: float, base_frame: str, max_points: int
+                     ) -> tuple[Setpoints, list[tuple[int, str]]]:
+    """The setpoints of one chunk's messages (a :class:`~.reader.MessageArrays` of the
+    setpoint channel) through the setpoint codec (:func:`..codec.setpoint.decode_batch`, the
+    node's checks). ``first_index`` is the topic index of its first message. Returns the
+    valid setpoints and ``[(index, reason)]`` of the rejected ones."""
+    dec, rejected = setpoint_codec.decode_batch(arrays.buf, arrays.offset, arrays.size, h,
+                                                base_frame, max_points)
+    pos = dec.position
+    sp = Setpoints(first_index + pos, arrays.log_time[pos], arrays.publish_time[pos],
+                   dec.stamp_ns, dec.state)
+    return sp, [(first_index + i, setpoint_codec.error_text(e)) for i, e in rejected]
 
 
 @dataclass
@@ -107,9 +143,7 @@ def compute(model: RobotModel, state) -> tuple[np.ndarray, DynamicsResult, list]
             todo.append((a + s + 1, b))
             todo.append((a, a + s))
             continue
-        bad = ~np.all([np.isfinite(getattr(r, f)).all(axis=1) for f in
-                       ('displacement', 'velocity', 'force', 'power')]
-                      + [np.isfinite(r.lock_torque)], axis=0)
+        bad = ~batch_finite(r)
         for i in np.flatnonzero(bad):
             rejected.append((a + int(i), 'outputs: not six finite values (nothing published)'))
         for k, name in enumerate(names):
@@ -151,30 +185,26 @@ def apply_limits(model: RobotModel, res: DynamicsResult, on_violation: str
 
 
 class OutputEncoder:
-    """The four output messages of N setpoints as one block of MCAP Message records
-    (forces, powers, states, lock torque interleaved per setpoint, as the node publishes
-    them)."""
+    """The four output messages of N setpoints (the codec's
+    :class:`~..codec.encoder.OutputEncoder`) as one block of MCAP Message records (forces,
+    powers, states, lock torque interleaved per setpoint, as the node publishes them)."""
 
-    def __init__(self, writer: BagWriter, frame_id: str = 'base_link'):
+    def __init__(self, writer: BagWriter, frame_id: str = interface.BASE_FRAME_DEFAULT):
         self.w = writer
-        self.t_f = writer.add_topic(FORCES_TOPIC, FLOAT64_MULTI_ARRAY)
-        self.t_p = writer.add_topic(POWERS_TOPIC, FLOAT64_MULTI_ARRAY)
-        self.t_s = writer.add_topic(STATES_TOPIC, JOINT_STATE)
-        self.t_l = writer.add_topic(LOCK_TOPIC, WRENCH_STAMPED)
-        self.enc_a, self.paths_a = cdr.float64_multi_array_encoder(6)
-        self.enc_s, self.paths_s = cdr.joint_state_encoder(JOINT_NAMES, frame_id)
-        self.enc_l, self.paths_l = cdr.wrench_stamped_encoder(frame_id)
-        self.rec_a = message_block_dtype(self.enc_a.size)
-        self.rec_s = message_block_dtype(self.enc_s.size)
-        self.rec_l = message_block_dtype(self.enc_l.size)
+        self.topics = [writer.add_topic(name, t.type)
+                       for name, t in zip(OUTPUT_TOPICS, interface.NODE_OUTPUTS)]
+        self.t_f, self.t_p, self.t_s, self.t_l = self.topics
+        self.enc = CdrEncoder(frame_id)
+        self.rec_a = message_block_dtype(self.enc.array_enc.size)
+        self.rec_s = message_block_dtype(self.enc.state_enc.size)
+        self.rec_l = message_block_dtype(self.enc.lock_enc.size)
         self.dtype = np.dtype([('f', self.rec_a), ('p', self.rec_a), ('s', self.rec_s),
                                ('l', self.rec_l)])
         step = self.dtype.itemsize
         self.offsets = np.array([self.dtype.fields[k][1] for k in ('f', 'p', 's', 'l')],
                                 dtype=np.uint64)
         self.per_chunk = max(1, writer.mcap.chunk_size // step)
-        self.channels = np.array([self.t_f.channel_id, self.t_p.channel_id,
-                                  self.t_s.channel_id, self.t_l.channel_id], dtype=np.uint16)
+        self.channels = np.array([t.channel_id for t in self.topics], dtype=np.uint16)
 
     def write(self, log_time, publish_time, stamp_ns, res: DynamicsResult) -> None:
         n = len(log_time)
@@ -188,19 +218,12 @@ class OutputEncoder:
         n = len(log)
         mc = self.w.mcap
         blk = np.empty(n, dtype=self.dtype)
-        sec = ((stamp // 1_000_000_000).reshape(-1, 1), '<i4')
-        nsec = ((stamp % 1_000_000_000).reshape(-1, 1), '<u4')
+        enc = self.enc
         for key, topic, rec, data in (
-                ('f', self.t_f, self.rec_a, self.enc_a.encode({self.paths_a: (force, '<f8')}, n)),
-                ('p', self.t_p, self.rec_a, self.enc_a.encode({self.paths_a: (power, '<f8')}, n)),
-                ('s', self.t_s, self.rec_s, self.enc_s.encode({
-                    self.paths_s['sec']: sec, self.paths_s['nanosec']: nsec,
-                    self.paths_s['position']: (lam, '<f8'),
-                    self.paths_s['velocity']: (vel, '<f8'),
-                    self.paths_s['effort']: (force, '<f8')}, n)),
-                ('l', self.t_l, self.rec_l, self.enc_l.encode({
-                    self.paths_l['sec']: sec, self.paths_l['nanosec']: nsec,
-                    self.paths_l['torque_z']: (lock.reshape(-1, 1), '<f8')}, n))):
+                ('f', self.t_f, self.rec_a, enc.arrays(force)),
+                ('p', self.t_p, self.rec_a, enc.arrays(power)),
+                ('s', self.t_s, self.rec_s, enc.joint_states(stamp, lam, vel, force)),
+                ('l', self.t_l, self.rec_l, enc.lock_torques(stamp, lock))):
             sub = blk[key]
             sub['op'] = 5
             sub['len'] = rec['data'].shape[0] + 22
@@ -251,17 +274,20 @@ def temporary_path(target: Path) -> Path:
 
 
 def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotModel, *,
-                setpoint_topic: str = '/setpoint', csv: str | None = None,
-                base_frame: str = setpoint.DEFAULT_BASE_FRAME, stderr: TextIO = sys.stderr,
+                setpoint_topic: str = SETPOINT_TOPIC, csv: str | None = None,
+                base_frame: str = interface.BASE_FRAME_DEFAULT, stderr: TextIO = sys.stderr,
                 progress: bool | None = None, compression: str = 'zstd',
                 csv_writer: Callable | None = None,
-                on_violation: str = 'reject') -> ProcessReport:
+                on_violation: str = 'reject', max_points: int | None = None) -> ProcessReport:
     """Process ``bag`` into the bag ``output`` (see the module docstring); ``on_violation``
-    is the node parameter ``limits.on_violation`` (``'reject'`` | ``'clamp'``). Raises
+    is the node parameter ``limits.on_violation`` (``'reject'`` | ``'clamp'``), ``max_points``
+    the node parameter of that name (its default if None). Raises
     :class:`~.errors.BagError` (or :class:`~..errors.HybridRobotError`) on failure, leaving
     nothing at ``output``."""
     from ..params import coerce
     on_violation = coerce('limits.on_violation', on_violation)
+    max_points = coerce('max_points', param_spec('max_points').default
+                        if max_points is None else max_points)
     t0 = time.perf_counter()
     target = Path(output)
     if target.exists():
@@ -269,7 +295,7 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
     if csv is not None and Path(csv).exists() and Path(csv).is_dir():
         raise BagExistsError(f'{csv}: is a directory')
     with BagReader(bag) as reader:
-        topic = reader.topic(setpoint_topic, setpoint.SETPOINT_TYPE)
+        topic = reader.topic(setpoint_topic, interface.SETPOINT.type)
         report = ProcessReport(str(bag), topic.name, str(target), csv=csv)
         tmp = temporary_path(target)
         writer = BagWriter(tmp, name=target.name, compression=compression)
@@ -309,7 +335,7 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
             for _, arrays in reader.iter_chunks([topic.name]):
                 if not len(arrays):
                     continue
-                sp, rej = setpoint.decode(arrays, index, model.h, base_frame)
+                sp, rej = decode_setpoints(arrays, index, model.h, base_frame, max_points)
                 index += len(arrays)
                 report.total += len(arrays)
                 for i, reason in rej:
@@ -344,9 +370,8 @@ def _reject(report: ProcessReport, index: int, reason: str) -> None:
         report.first_rejections.append((index, reason))
 
 
-def _concat(parts: list) -> setpoint.Setpoints:
-    from ..dynamics import PlatformState
-    return setpoint.Setpoints(
+def _concat(parts: list) -> Setpoints:
+    return Setpoints(
         *(np.concatenate([getattr(p, f) for p in parts])
           for f in ('index', 'log_time', 'publish_time', 'stamp_ns')),
         PlatformState(*(np.concatenate([getattr(p.state, f) for p in parts])

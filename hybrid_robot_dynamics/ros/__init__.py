@@ -1,10 +1,12 @@
 """ROS 2 (Jazzy, rclpy) layer of :mod:`hybrid_robot_dynamics`.
 
-* :mod:`.conversions` -- pure message <-> array conversions and setpoint validation (no node);
+* :mod:`.qos` -- the declared topics (:mod:`..interface`) as rclpy endpoints and QoS profiles;
 * :mod:`.parameters` -- the library's declaration table as rclpy parameter descriptors;
 * :mod:`.node` -- the ``inverse_dynamics`` node (executable ``inverse_dynamics_node``);
 * :mod:`.setpoint_publisher` -- the paper's scenarios on ``setpoint``;
 * :mod:`.demo` -- ``make demo``: both executables as separate processes, CSV and plot.
 
-Only this subpackage (and ``bag``) imports rclpy; the library never does.
+Messages are decoded and encoded by :mod:`..codec` (pure numpy, shared with ``process``).
+Only this subpackage (and ``bag``'s ``record`` / ``play``) imports rclpy; the library never
+does.
 """

@@ -9,8 +9,8 @@ It starts the installed ``inverse_dynamics_node`` (``--params-file`` the install
 ``config/hybrid_robot.yaml``), waits until its outputs are matched, starts
 ``setpoint_publisher`` (scenario general, loop false, rate_hz 100.0, waiting for the node's
 subscription), collects ``actuator_states``, ``actuator_powers`` and ``lock_torque`` for the
-whole pass (301 samples at 100 Hz), writes the MODEL.md CSV (t = setpoint stamp - first
-stamp) with ``tau_lock`` last, the plot and the summary, checks the forces and tau_lock
+whole pass (301 samples at 100 Hz), writes the CSV of ``doc/model.md`` (t = setpoint stamp -
+first stamp) with ``tau_lock`` last, the plot and the summary, checks the forces and tau_lock
 against the library, and stops both with SIGINT.
 Exit status 0 on success.
 """
@@ -72,15 +72,13 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
-    from geometry_msgs.msg import WrenchStamped
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
 
-    from .. import report
+    from .. import interface, report
     from ..dynamics import PlatformState, inverse_dynamics
     from ..model import model_from_file
     from ..trajectories import scenario_state
     from .node import BackgroundSpin
+    from .qos import endpoint
 
     node_exe, params = _installed('inverse_dynamics_node')
     pub_exe, _ = _installed('setpoint_publisher')
@@ -106,9 +104,14 @@ def main(argv=None) -> int:
         with lock:
             locks.append(m)
 
-    s1 = node.create_subscription(JointState, 'actuator_states', on_states, qos)
-    s2 = node.create_subscription(Float64MultiArray, 'actuator_powers', on_powers, qos)
-    s3 = node.create_subscription(WrenchStamped, 'lock_torque', on_lock, qos)
+    def subscribe(topic, callback):
+        cls, name, profile = endpoint(topic)
+        profile.depth = qos.depth  # keep the whole pass
+        return node.create_subscription(cls, name, callback, profile)
+
+    s1 = subscribe(interface.ACTUATOR_STATES, on_states)
+    s2 = subscribe(interface.ACTUATOR_POWERS, on_powers)
+    s3 = subscribe(interface.LOCK_TORQUE, on_lock)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     spinner = BackgroundSpin(executor)

@@ -3,8 +3,9 @@
 
 Topics (relative names, so namespaces and remapping work):
 
-* subscribes ``setpoint`` (``trajectory_msgs/MultiDOFJointTrajectory``, layout in
-  :mod:`.conversions`);
+* subscribes ``setpoint`` (``trajectory_msgs/MultiDOFJointTrajectory``, layout and checks
+  in :mod:`..codec.setpoint`; at most ``max_points`` points, checked from the CDR length of
+  ``points`` before anything else is read);
 * publishes for ``points[0]`` of each valid setpoint, in this order, ``actuator_forces``
   (``std_msgs/Float64MultiArray``, six values A..F, N -- the layout a
   ``JointGroupEffortController`` takes on ``commands``), ``actuator_powers`` (W) and
@@ -25,7 +26,7 @@ bound); ``clamp`` publishes the forces clamped to ``limits.max_force`` (powers =
 ``actuator_states`` effort = clamped f) and marks WARN with the violation. Diagnostics always
 carry the J_lambda margin, ``limits.min_singular_value``, the last limit state and tau_lock.
 
-A bad setpoint (see :mod:`.conversions`; the library adds workspace and singularity checks)
+A bad setpoint (see :mod:`..codec.setpoint`; the library adds workspace and singularity checks)
 gets no output at all -- not even for its valid points -- a throttled log line and a
 diagnostic naming the message field and value. A computed output that is not six finite
 values is treated the same way. The node never judges a setpoint by the age of its stamp.
@@ -53,40 +54,24 @@ import time
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
+from .. import interface
+from ..codec.encoder import (LimitError, OutputEncoder, OutputError, check_batch, check_result,
+                             clamped_batch, clamped_result)
+from ..codec.setpoint import SetpointCodec, message_error
 from ..dynamics import inverse_dynamics, inverse_dynamics_one
 from ..errors import HybridRobotError
 from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
 from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
-from .conversions import (LimitError, OutputError, actuator_trajectory, check_batch,
-                          check_result, clamped_batch, clamped_result, fill_joint_state,
-                          fill_lock_torque, message_error, raw_setpoint_sample,
-                          setpoint_sample, setpoint_state)
 from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
+from .qos import endpoint
 
 NODE_NAME = 'inverse_dynamics'
-
-OUTPUT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
-"""Outputs: reliable, keep last 10 (what a
-JointGroupEffortController subscribes with)."""
-
-SETPOINT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                          history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
-"""The setpoint subscription: reliable, keeps up to 100 setpoints (0.1 s at 1 kHz), so that a
-scheduling stall of the node delays setpoints instead of dropping them."""
 
 DIAGNOSTICS_PERIOD_S = 1.0
 DIAGNOSTICS_MIN_INTERVAL_S = 0.02
@@ -151,21 +136,18 @@ class InverseDynamicsNode(Node):
         self._rate_count = 0
         self._rate_mono = time.monotonic()
 
-        self._pub_forces = self.create_publisher(Float64MultiArray, 'actuator_forces',
-                                                 OUTPUT_QOS)
-        self._pub_powers = self.create_publisher(Float64MultiArray, 'actuator_powers',
-                                                 OUTPUT_QOS)
-        self._pub_states = self.create_publisher(JointState, 'actuator_states', OUTPUT_QOS)
-        self._pub_trajectory = self.create_publisher(JointTrajectory, 'actuator_trajectory',
-                                                     OUTPUT_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._forces_msg = Float64MultiArray()
-        self._powers_msg = Float64MultiArray()
-        self._pub_lock = self.create_publisher(WrenchStamped, 'lock_torque', OUTPUT_QOS)
-        self._states_msg = JointState()
-        self._lock_msg = WrenchStamped()
-        self._sub = self.create_subscription(MultiDOFJointTrajectory, 'setpoint',
-                                             self._on_setpoint, SETPOINT_QOS, raw=True)
+        # the outputs are published as CDR bytes from the codec's encoder, the setpoint is
+        # taken serialized (raw) and decoded by the codec
+        self._codec = SetpointCodec(self._base_frame, values['max_points'])
+        self._encoder = OutputEncoder(self._base_frame)
+        self._pub_forces = self.create_publisher(*endpoint(interface.ACTUATOR_FORCES))
+        self._pub_powers = self.create_publisher(*endpoint(interface.ACTUATOR_POWERS))
+        self._pub_states = self.create_publisher(*endpoint(interface.ACTUATOR_STATES))
+        self._pub_lock = self.create_publisher(*endpoint(interface.LOCK_TORQUE))
+        self._pub_trajectory = self.create_publisher(*endpoint(interface.ACTUATOR_TRAJECTORY))
+        self._pub_diag = self.create_publisher(*endpoint(interface.DIAGNOSTICS))
+        cls, name, qos = endpoint(interface.SETPOINT)
+        self._sub = self.create_subscription(cls, name, self._on_setpoint, qos, raw=True)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer)
         self._watchdog = None
         self._start_watchdog()
@@ -179,28 +161,19 @@ class InverseDynamicsNode(Node):
     # -- the hot path -------------------------------------------------------------------------
 
     def _on_setpoint(self, data: bytes) -> None:
-        """The subscription takes the serialized setpoint: the usual layout is read straight
-        from its CDR (:func:`.conversions.raw_setpoint_sample`), anything else is
-        deserialized by rclpy and checked by :func:`.conversions.setpoint_sample` -- the same
-        checks either way."""
+        """The subscription takes the serialized setpoint, decoded by the codec
+        (:class:`..codec.setpoint.SetpointCodec`: the usual layout straight from the CDR)."""
         self._received += 1
         model = self._model  # one read: a parameter swap between here and the end is not seen
         try:
-            fast = raw_setpoint_sample(data, self._base_frame, model.h)
-            if fast is None:
-                msg = deserialize_message(data, MultiDOFJointTrajectory)
-                if len(msg.points) > 1:
-                    self._on_trajectory(msg, model)
-                    return
-                sample, mode, lo, up = setpoint_sample(msg, self._base_frame, model.h)
-                stamp = msg.header.stamp
-            else:
-                sample, mode, lo, up, (sec, nanosec) = fast
-                stamp = Time(sec=sec, nanosec=nanosec)
+            sp = self._codec.decode(data, model.h)
+            if sp.state is not None:
+                self._on_trajectory(sp, model)
+                return
             try:
-                res = inverse_dynamics_one(model, *sample)
+                res = inverse_dynamics_one(model, *sp.sample)
             except HybridRobotError as err:
-                raise message_error(err, lo, up) from err
+                raise message_error(err, sp.lo, sp.up) from None
             check_result(res)
             res, violation = self._within_limits(model, res)
         except HybridRobotError as err:
@@ -209,20 +182,18 @@ class InverseDynamicsNode(Node):
         except Exception as err:  # noqa: BLE001 - never die in a callback
             self._reject(OutputError('setpoint', None, f'internal error: {err!r}'))
             return
-        self._publish(stamp, res)
-        self._accepted(stamp, sample, mode, res, violation)
+        self._publish(sp.stamp, res)
+        self._accepted(sp.stamp, sp.sample, sp.mode, res, violation)
 
     def _publish(self, stamp, res) -> None:
-        """The per-sample outputs, ``actuator_forces`` first, reusing the message objects."""
-        fm = self._forces_msg
-        fm.data = res.force
-        self._pub_forces.publish(fm)
-        pm = self._powers_msg
-        pm.data = res.power
-        self._pub_powers.publish(pm)
-        base = self._base_frame
-        self._pub_states.publish(fill_joint_state(self._states_msg, stamp, base, res))
-        self._pub_lock.publish(fill_lock_torque(self._lock_msg, stamp, base, res.lock_torque))
+        """The per-sample outputs as CDR bytes (:class:`..codec.encoder.OutputEncoder`),
+        ``actuator_forces`` first; ``stamp`` has ``sec`` and ``nanosec``."""
+        enc = self._encoder
+        self._pub_forces.publish(enc.array(res.force))
+        self._pub_powers.publish(enc.array(res.power))
+        sec, nanosec = stamp.sec, stamp.nanosec
+        self._pub_states.publish(enc.joint_state(sec, nanosec, res))
+        self._pub_lock.publish(enc.lock_torque(sec, nanosec, res.lock_torque))
 
     def _within_limits(self, model, res):
         """``(res, violation)`` after the limits of one sample: unchanged and None when no
@@ -244,16 +215,14 @@ class InverseDynamicsNode(Node):
             self._limits_model = model
         return self._limits_on
 
-    def _on_trajectory(self, msg, model) -> None:
-        """Several points: validate all, compute points[0] on the single-sample path and the
-        whole trajectory in one batch; publish only if everything is valid."""
-        state, mode, lo, up = setpoint_state(msg, self._base_frame, model.h)
-        sample = tuple(tuple(getattr(state, f)[0].tolist()) for f in state.FIELDS)
+    def _on_trajectory(self, sp, model) -> None:
+        """Several points (all valid, checked by the codec): points[0] on the single-sample
+        path and the whole trajectory in one batch; publish only if everything is valid."""
         try:
-            res = inverse_dynamics_one(model, *sample)
-            batch = inverse_dynamics(model, state)
+            res = inverse_dynamics_one(model, *sp.sample)
+            batch = inverse_dynamics(model, sp.state)
         except HybridRobotError as err:
-            raise message_error(err, lo, up) from err
+            raise message_error(err, sp.lo, sp.up) from None
         check_result(res)
         check_batch(batch)
         violation = None
@@ -267,11 +236,10 @@ class InverseDynamicsNode(Node):
                     raise LimitError(violation, sample=i)
                 batch = clamped_batch(batch, clamp_forces(model, batch.force))
                 res = clamped_result(res, clamp_forces(model, res.force))
-        self._publish(msg.header.stamp, res)
-        traj = actuator_trajectory(msg.header, batch, [p.time_from_start for p in msg.points])
-        traj.header.frame_id = self._base_frame
-        self._pub_trajectory.publish(traj)
-        self._accepted(msg.header.stamp, sample, mode, res, violation)
+        self._publish(sp.stamp, res)
+        self._pub_trajectory.publish(self._encoder.trajectory(sp.stamp.sec, sp.stamp.nanosec,
+                                                              batch, sp.times))
+        self._accepted(sp.stamp, sp.sample, sp.mode, res, violation)
 
     def _accepted(self, stamp, sample, mode, res, violation) -> None:
         now = time.monotonic()
@@ -495,6 +463,8 @@ class InverseDynamicsNode(Node):
             self._start_watchdog()
         if 'limits.on_violation' in node_values:
             self._on_violation = node_values['limits.on_violation']
+        if 'max_points' in node_values:
+            self._codec.max_points = node_values['max_points']
         if 'on_timeout' in node_values:
             self._on_timeout = node_values['on_timeout']
             if self._timed_out:

@@ -15,17 +15,18 @@ from __future__ import annotations
 import sys
 from typing import Any, Iterable
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
 from ..errors import ParameterError
-from ..params import DOUBLE, DOUBLE_ARRAY, STRING, ParamSpec
+from ..params import DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamSpec
 
 _ROS_TYPE = {
     DOUBLE: Parameter.Type.DOUBLE,
     DOUBLE_ARRAY: Parameter.Type.DOUBLE_ARRAY,
     STRING: Parameter.Type.STRING,
+    INTEGER: Parameter.Type.INTEGER,
 }
 
 _TYPE_WORD = {
@@ -61,6 +62,10 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
             from_value=float(spec.low) if spec.low is not None else -sys.float_info.max,
             to_value=float(spec.high) if spec.high is not None else sys.float_info.max,
             step=0.0)]
+    if spec.type == INTEGER and (spec.low is not None or spec.high is not None):
+        d.integer_range = [IntegerRange(
+            from_value=int(spec.low) if spec.low is not None else -2 ** 63,
+            to_value=int(spec.high) if spec.high is not None else 2 ** 63 - 1, step=1)]
     return d
 
 
@@ -121,7 +126,8 @@ def declare_table(node, table: Iterable[ParamSpec]) -> dict[str, Any]:
         except InvalidParameterTypeException:
             want = {DOUBLE: 'a double (write e.g. 2.0)',
                     DOUBLE_ARRAY: f'an array of {spec.length} doubles (write e.g. [0.0, 1.0])',
-                    STRING: f'a string, {spec.range_text()}'}[spec.type]
+                    STRING: f'a string, {spec.range_text()}',
+                    INTEGER: f'an integer, {spec.range_text()}'}[spec.type]
             raise ParameterError(spec.name, given.value if given is not None else None,
                                  f'expected {want}, got {describe_type(given)} in the '
                                  'parameter overrides (params file or -p)') from None

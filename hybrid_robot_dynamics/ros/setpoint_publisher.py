@@ -1,7 +1,7 @@
 """``setpoint_publisher``: the paper's reference motions (eq. 5) on ``setpoint``.
 
-Publishes ``trajectory_msgs/MultiDOFJointTrajectory`` setpoints (one point each; layout in
-:mod:`.conversions`: lower_platform at G with identity rotation, upper_platform at
+Publishes ``trajectory_msgs/MultiDOFJointTrajectory`` setpoints (topic, type and QoS from
+:mod:`..interface`; one point each; layout in :mod:`..codec.setpoint`: lower_platform at G with identity rotation, upper_platform at
 G + (0, 0, h) with q_base_upper; twists G_dot / (G_dot, omega); accelerations G_ddot /
 (G_ddot, eps)) at ``rate_hz``, frame ``base_frame``. Stamps come from the node clock: the
 k-th setpoint is stamped t_start + k / rate_hz (t_start = the clock when publishing starts),
@@ -20,12 +20,13 @@ Parameters (read-only: they shape the precomputed trajectory):
   matched this many subscriptions (for runs that must not lose the first samples);
 * ``geometry.module_height`` (h, from the library's table; so the robot's params file applies).
 
-The whole trajectory is converted to messages once at start; a timer tick only stamps and
-publishes one message.
+The whole trajectory is encoded to CDR once at start (:func:`..codec.setpoint.encode_setpoints`);
+a timer tick only writes the stamp into one message's bytes and publishes them.
 """
 
 from __future__ import annotations
 
+import struct
 import sys
 
 import numpy as np
@@ -34,14 +35,16 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from .. import interface
+from ..codec.setpoint import encode_setpoints, setpoint_encoder
+from ..dynamics import PlatformState
 from ..errors import HybridRobotError
 from ..params import spec
 from ..trajectories import SCENARIOS, scenario_state, time_grid
-from .conversions import setpoint_message, state_points
-from .node import OUTPUT_QOS, init_or_explain, run
+from .node import init_or_explain, run
 from .parameters import declare_table
+from .qos import endpoint
 
 NODE_NAME = 'setpoint_publisher'
 
@@ -72,7 +75,7 @@ class SetpointPublisher(Node):
             'wait_for_subscribers', 0, _ro('matched subscriptions to wait for before '
                                            'starting', '>= 0')).value)
         self._frame = self.declare_parameter(
-            'base_frame', 'base_link', _ro('frame id of the setpoints')).value
+            'base_frame', interface.BASE_FRAME_DEFAULT, _ro('frame id of the setpoints')).value
         values = declare_table(self, [spec('geometry.module_height')])
         h = values['geometry.module_height']
         if not self._rate_hz > 0 or not np.isfinite(self._rate_hz):
@@ -82,21 +85,23 @@ class SetpointPublisher(Node):
                                    'must be one of ' + ', '.join(SCENARIOS))
         t = time_grid(1.0 / self._rate_hz)
         state = scenario_state(self._scenario, t, h)
-        forward = [setpoint_message([p], self._frame)
-                   for p in state_points(state, h, times=np.zeros(len(t)))]
-        self._messages = forward
         if self._loop and len(t) > 2:
             back = scenario_state(self._scenario, t[-2:0:-1], h)
-            rev = type(back)(back.position, -back.velocity, back.acceleration, back.quaternion,
-                             -back.angular_velocity, back.angular_acceleration)
-            self._messages = forward + [setpoint_message([p], self._frame)
-                                        for p in state_points(rev, h,
-                                                              times=np.zeros(len(rev)))]
+            rev = PlatformState(back.position, -back.velocity, back.acceleration,
+                                back.quaternion, -back.angular_velocity,
+                                back.angular_acceleration)
+            state = PlatformState(*(np.concatenate([getattr(state, f), getattr(rev, f)])
+                                    for f in PlatformState.FIELDS))
+        self._rows = encode_setpoints(np.zeros(len(state), dtype=np.int64), state, h,
+                                      self._frame)
+        enc, paths = setpoint_encoder(self._frame)
+        self._stamp_at = enc.layout.leaves[paths['sec'][0]][0]
+        self._stamp = struct.Struct('<iI')
         self._index = 0
         self._count = 0
         self._t0_ns = None
         self._started = self._wait_for <= 0
-        self._pub = self.create_publisher(MultiDOFJointTrajectory, 'setpoint', OUTPUT_QOS)
+        self._pub = self.create_publisher(*endpoint(interface.SETPOINT))
         self._timer = self.create_timer(1.0 / self._rate_hz, self._tick)
         self.get_logger().info(
             f'publishing scenario {self._scenario!r} at {self._rate_hz:g} Hz '
@@ -109,21 +114,19 @@ class SetpointPublisher(Node):
             self._started = True
         if self._t0_ns is None:
             self._t0_ns = self.get_clock().now().nanoseconds
-        msgs = self._messages
-        msg = msgs[self._index]
+        rows = self._rows
+        data = bytearray(rows[self._index].tobytes())
         ns = self._t0_ns + round(self._count * 1e9 / self._rate_hz)
-        stamp = msg.header.stamp
-        stamp.sec = ns // 1_000_000_000
-        stamp.nanosec = ns % 1_000_000_000
-        self._pub.publish(msg)
+        self._stamp.pack_into(data, self._stamp_at, ns // 1_000_000_000, ns % 1_000_000_000)
+        self._pub.publish(bytes(data))
         self._count += 1
         self._index += 1
-        if self._index == len(msgs):
+        if self._index == len(rows):
             if self._loop:
                 self._index = 0
             else:
                 self._timer.cancel()
-                self.get_logger().info(f'one pass published ({len(msgs)} setpoints); idle')
+                self.get_logger().info(f'one pass published ({len(rows)} setpoints); idle')
 
 
 def main(args=None) -> int:
