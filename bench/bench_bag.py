@@ -30,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hybrid_robot_dynamics.bag import setpoint  # noqa: E402
+from hybrid_robot_dynamics.codec import setpoint  # noqa: E402
 from hybrid_robot_dynamics.bag.writer import BagWriter, message_block_dtype  # noqa: E402
 from hybrid_robot_dynamics.model import default_model  # noqa: E402
 from hybrid_robot_dynamics.trajectories import scenario_state  # noqa: E402
@@ -48,7 +48,7 @@ def make_setpoint_bag(path: Path, n: int) -> Path:
     topic = w.add_topic('/setpoint', setpoint.SETPOINT_TYPE)
     mc = w.mcap
     probe = setpoint.encode_setpoints(np.zeros(1, dtype=np.int64), state.slice(slice(0, 1)),
-                                      model.h)
+                                      model.h, 'base_link')
     rec = message_block_dtype(probe.shape[1])
     per = max(1, mc.chunk_size // rec.itemsize)
     rows_cycle = None
@@ -59,7 +59,7 @@ def make_setpoint_bag(path: Path, n: int) -> Path:
         idx = k % cycle
         if rows_cycle is None:
             rows_cycle = setpoint.encode_setpoints(np.zeros(cycle, dtype=np.int64), state,
-                                                   model.h)
+                                                   model.h, 'base_link')
         rows = rows_cycle[idx].copy()
         sec = (stamps // 10 ** 9).astype('<i4').view(np.uint8).reshape(-1, 4)
         nsec = (stamps % 10 ** 9).astype('<u4').view(np.uint8).reshape(-1, 4)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid_robot_dynamics.bag import setpoint
+from codec_helpers import setpoint
 from hybrid_robot_dynamics.bag.writer import BagWriter
 from hybrid_robot_dynamics.dynamics import inverse_dynamics_one
 from hybrid_robot_dynamics.model import default_model

@@ -1,10 +1,12 @@
-"""The batch CDR codec against rclpy's (de)serialization: equal messages, bit for bit."""
+"""The batch codec on bag chunks against rclpy's (de)serialization: equal messages, bit for
+bit (see also test_codec.py)."""
 
 import numpy as np
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
-from hybrid_robot_dynamics.bag import cdr, setpoint
+from codec_helpers import cdr, setpoint
+
 from hybrid_robot_dynamics.bag.reader import MessageArrays
 
 from geometry_msgs.msg import Transform, Twist, WrenchStamped
@@ -59,27 +61,6 @@ def _same_bits(a, b):
     return np.array(a, dtype=float).tobytes() == np.array(b, dtype=float).tobytes()
 
 
-@seed(20240401)
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(FLOATS, min_size=38, max_size=38), st.booleans(), st.booleans(),
-       st.text(alphabet='abc_/', min_size=0, max_size=12))
-def test_setpoint_layout_equals_rclpy(vals, swap, motion, frame):
-    names = ('upper_platform', 'lower_platform') if swap else ('lower_platform',
-                                                               'upper_platform')
-    msg = _setpoint_msg(vals, names, frame, motion)
-    data = serialize_message(msg)
-    lay = cdr.walk(data, cdr.MULTI_DOF_JOINT_TRAJECTORY)
-    assert lay.strings[('header', 'frame_id')] == frame
-    assert tuple(lay.strings[('joint_names', i)] for i in range(2)) == names
-    rows = np.frombuffer(data, dtype=np.uint8).reshape(1, -1)
-    g = setpoint._group_from_layout(lay, rows, np.array([0]))
-    ref = setpoint._group_from_message(deserialize_message(data, MultiDOFJointTrajectory), 0)
-    assert g.joint_names == ref.joint_names and g.counts == ref.counts
-    assert g.stamp_ns.tolist() == ref.stamp_ns.tolist()
-    for f in ('transforms', 'velocities', 'accelerations'):
-        assert _same_bits(getattr(g, f), getattr(ref, f)), f
-
-
 def test_batch_with_mixed_layouts_and_garbage_padding():
     """rclpy leaves garbage in CDR padding; layouts ignore padding. A chunk mixing sizes,
     joint orders and a malformed message decodes every good message like rclpy does."""
@@ -94,45 +75,12 @@ def test_batch_with_mixed_layouts_and_garbage_padding():
     blobs = [serialize_message(m) for m in msgs]
     blobs[13] = blobs[13][:-9]  # truncated: goes to the rclpy fallback and is rejected
     arrays = _arrays(blobs)
-    for size, idx in cdr.split_by_size(arrays.size):
-        rows = arrays.select(idx).uniform_rows()
-        layouts, fallback = cdr.group_layouts(rows, cdr.MULTI_DOF_JOINT_TRAJECTORY)
-        for lay, mask in layouts:
-            g = setpoint._group_from_layout(lay, rows[mask], idx[mask])
-            for k, j in enumerate(idx[mask]):
-                ref = setpoint._group_from_message(msgs[j], int(j))
-                assert g.joint_names == ref.joint_names
-                assert g.stamp_ns[k] == ref.stamp_ns[0]
-                for f in ('transforms', 'velocities', 'accelerations'):
-                    assert _same_bits(getattr(g, f)[k], getattr(ref, f)[0])
-        if 13 in idx:
-            assert fallback[list(idx).index(13)]
     sp, rejected = setpoint.decode(arrays, 100, 0.8)
     assert any(i == 113 and 'cannot deserialize' in r for i, r in rejected), rejected
-
-
-def test_output_encoders_decode_with_rclpy():
-    rng = np.random.default_rng(3)
-    vals = rng.normal(size=(5, 6))
-    enc, paths = cdr.float64_multi_array_encoder(6)
-    rows = enc.encode({paths: (vals, '<f8')}, 5)
-    for r, v in zip(rows, vals):
-        m = deserialize_message(r.tobytes(), Float64MultiArray)
-        assert _same_bits(m.data, v) and m.layout.dim == [] and m.layout.data_offset == 0
-    names = [f'actuator_{c}' for c in 'ABCDEF']
-    enc, p = cdr.joint_state_encoder(names)
-    stamp = np.array([1_700_000_000_123_456_789, 5], dtype=np.int64)
-    pos, vel, eff = (rng.normal(size=(2, 6)) for _ in range(3))
-    rows = enc.encode({p['sec']: ((stamp // 10 ** 9).reshape(-1, 1), '<i4'),
-                       p['nanosec']: ((stamp % 10 ** 9).reshape(-1, 1), '<u4'),
-                       p['position']: (pos, '<f8'), p['velocity']: (vel, '<f8'),
-                       p['effort']: (eff, '<f8')}, 2)
-    for k, r in enumerate(rows):
-        m = deserialize_message(r.tobytes(), JointState)
-        assert m.name == names and m.header.frame_id == ''
-        assert m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec == stamp[k]
-        assert _same_bits(m.position, pos[k]) and _same_bits(m.velocity, vel[k])
-        assert _same_bits(m.effort, eff[k])
+    for k, i in enumerate(sp.index.tolist()):
+        m = msgs[i - 100]
+        assert m.header.frame_id == 'base_link'
+        assert sp.stamp_ns[k] == m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec
 
 
 def test_output_decoders_equal_rclpy_with_fallback():
@@ -158,70 +106,6 @@ def test_output_decoders_equal_rclpy_with_fallback():
         assert got['stamp_ns'][k] == m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec
         for f in ('position', 'velocity', 'effort'):
             assert _same_bits(got[f][k], getattr(m, f))
-
-
-def test_setpoint_encoder_round_trip():
-    from bag_helpers import general_setpoints
-    stamps, state = general_setpoints(50)
-    rows = setpoint.encode_setpoints(stamps, state, 0.8)
-    sp, rejected = setpoint.decode(_arrays([r.tobytes() for r in rows]), 0, 0.8)
-    assert rejected == []
-    assert sp.stamp_ns.tolist() == stamps.tolist()
-    for f in state.FIELDS:
-        assert _same_bits(getattr(sp.state, f), getattr(state, f)), f
-    m = deserialize_message(rows[7].tobytes(), MultiDOFJointTrajectory)
-    assert m.joint_names == ['lower_platform', 'upper_platform']
-    assert m.points[0].transforms[1].translation.z == state.position[7][2] + 0.8
-
-
-def _padding(lay: cdr.Layout) -> np.ndarray:
-    """Byte positions of a layout that are CDR padding (neither fixed nor a leaf)."""
-    used = np.zeros(lay.size, dtype=bool)
-    used[lay.fixed] = True
-    for off, kind in lay.leaves.values():
-        used[off:off + cdr._SIZES[kind]] = True
-    used[2:4] = True  # encapsulation options
-    return np.flatnonzero(~used)
-
-
-@seed(20240502)
-@settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 2 ** 32 - 1),
-                          FLOATS), min_size=1, max_size=6),
-       st.sampled_from(['base_link', '', 'a', 'abc', 'odom_frame_7']))
-def test_wrench_stamped_encoder_equals_rclpy(items, frame):
-    """Every byte rclpy writes (all but the padding, where rclpy leaves garbage and the
-    encoder zeros) is equal; rclpy reads back the same bits; the batch decoder reads
-    rclpy's own bytes like rclpy."""
-    enc, p = cdr.wrench_stamped_encoder(frame)
-    sec = np.array([[s] for s, _, _ in items], dtype=np.int64)
-    nsec = np.array([[n] for _, n, _ in items], dtype=np.int64)
-    tau = np.array([[t] for _, _, t in items])
-    rows = enc.encode({p['sec']: (sec, '<i4'), p['nanosec']: (nsec, '<u4'),
-                       p['torque_z']: (tau, '<f8')}, len(items))
-    pad = _padding(enc.layout)
-    assert not rows[:, pad].any()
-    msgs = []
-    for k, (s, n, t) in enumerate(items):
-        m = WrenchStamped()
-        m.header.frame_id = frame
-        m.header.stamp.sec, m.header.stamp.nanosec = s, n
-        m.wrench.torque.z = t
-        msgs.append(m)
-        ref = np.frombuffer(serialize_message(m), dtype=np.uint8)
-        assert len(ref) == enc.size
-        keep = np.setdiff1d(np.arange(enc.size), pad)
-        assert np.array_equal(rows[k, keep], ref[keep])
-        back = deserialize_message(rows[k].tobytes(), WrenchStamped)
-        assert back.header.frame_id == frame
-        assert (back.header.stamp.sec, back.header.stamp.nanosec) == (s, n)
-        assert _same_bits([back.wrench.torque.z], [t])
-        w = back.wrench
-        assert _same_bits([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y], [0.0] * 5)
-    got = cdr.decode_wrench_stamped(_arrays([serialize_message(m) for m in msgs]))
-    assert got['frame_id'] == [frame] * len(items)
-    assert got['stamp_ns'].tolist() == [s * 10 ** 9 + n for s, n, _ in items]
-    assert _same_bits(got['wrench'][:, 5], tau[:, 0])
 
 
 def test_wrench_stamped_decoder_fallback():

@@ -12,7 +12,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray, String
 
 from hybrid_robot_dynamics import msgtypes as msgdefs
-from hybrid_robot_dynamics.bag import setpoint
+from codec_helpers import setpoint
 from hybrid_robot_dynamics.bag.reader import BagReader
 from hybrid_robot_dynamics.bag.writer import BagWriter
 from trajectory_msgs.msg import MultiDOFJointTrajectory

@@ -11,7 +11,9 @@ from bag_helpers import (assert_one_line_error, general_setpoints, reference_out
 from bag_helpers import FIXTURE as FIXTURE_SETPOINTS
 from helpers import assert_close
 
-from hybrid_robot_dynamics.bag import cdr, process, setpoint
+from codec_helpers import cdr, setpoint
+
+from hybrid_robot_dynamics.bag import process
 from hybrid_robot_dynamics.bag.errors import (BagExistsError, BagFormatError,
                                               BagNotFoundError, TopicError)
 from hybrid_robot_dynamics.bag.reader import BagReader

@@ -1,5 +1,5 @@
-"""The bag processor's batch validation decides exactly as the node's per-message one
-(:func:`hybrid_robot_dynamics.ros.conversions.setpoint_sample`) and yields the same state."""
+"""The bag processor's batch decoding decides exactly as rclpy's deserialization followed by
+the checks (:func:`msg_helpers.setpoint_sample`) and yields the same state."""
 
 import math
 
@@ -9,9 +9,10 @@ from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 from test_bag_cdr import _arrays, _setpoint_msg
 
-from hybrid_robot_dynamics.bag import setpoint
+import msg_helpers as conversions
+from codec_helpers import setpoint
+
 from hybrid_robot_dynamics.errors import HybridRobotError
-from hybrid_robot_dynamics.ros import conversions
 
 H = 0.8
 
