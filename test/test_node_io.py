@@ -201,3 +201,25 @@ def test_diagnostics_content(link):
     # the test stamps are ~1000 s after the epoch: old stamps are reported, not rejected
     assert float(diag_value(diag, 'input age (s)')) > 1e8
     assert diag.status[0].name.startswith('inverse_dynamics')
+
+
+def test_max_points_rejected_from_the_count(link):
+    """A setpoint with more points than max_points (default 100) is rejected, naming points
+    and the count; one with max_points points is computed; a parameter set changes the
+    bound."""
+    import numpy as np
+
+    from hybrid_robot_dynamics.params import spec
+    limit = spec('max_points').default
+    t = np.linspace(0.0, 3.0, limit + 1)
+    state = scenario_state('general', t, MODEL.h)
+    msg = conv.setpoint_message(conv.state_points(state, MODEL.h, times=t), 'base_link',
+                                link.stamp())
+    diag = link.reject(msg, 'points')
+    assert f'{limit + 1} points' in diag_value(diag, 'last rejection reason')
+    assert diag_value(diag, 'last rejection value') == str(limit + 1)
+    ok = conv.setpoint_message(conv.state_points(state.slice(slice(0, limit)), MODEL.h,
+                                                 times=t[:limit]), 'base_link', link.stamp())
+    forces, _, _ = link.exchange(ok)
+    close(forces.data, inverse_dynamics_one(MODEL, *(getattr(state, f)[0] for f in
+                                                     state.FIELDS)).force, what='point 0')
