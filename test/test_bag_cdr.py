@@ -2,7 +2,6 @@
 bit (see also test_codec.py)."""
 
 import numpy as np
-from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 from codec_helpers import cdr, setpoint
@@ -10,7 +9,7 @@ from codec_helpers import cdr, setpoint
 from hybrid_robot_dynamics.bag.reader import MessageArrays
 
 from geometry_msgs.msg import Transform, Twist, WrenchStamped
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint

@@ -8,15 +8,14 @@ import math
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Transform, Twist
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from hybrid_robot_dynamics import (HybridRobotError, SingularConfigurationError, StateError,
-                                   WorkspaceError, build_model, default_model,
+from hybrid_robot_dynamics import (SingularConfigurationError, StateError,
+                                   WorkspaceError, default_model,
                                    inverse_dynamics, inverse_dynamics_one, scenario_state)
 from hybrid_robot_dynamics.params import MODEL_PARAMETERS, NODE_PARAMETERS
 import msg_helpers as conv

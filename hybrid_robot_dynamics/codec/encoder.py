@@ -23,7 +23,6 @@ values) and the clamped results of ``limits.on_violation: clamp``.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from typing import Sequence
 
@@ -122,6 +121,7 @@ class OutputEncoder:
     def __init__(self, base_frame: str, actuator_names: Sequence[str] = ACTUATOR_NAMES):
         self.base_frame = base_frame
         self.names = tuple(actuator_names)
+        self._trajectories: dict = {}
         k = len(self.names)
         self.array_enc = cdr.RowEncoder(cdr.spec(ACTUATOR_FORCES.type), {'data': [0.0] * k})
         self.state_enc = cdr.RowEncoder(cdr.spec(ACTUATOR_STATES.type), {
@@ -168,8 +168,12 @@ class OutputEncoder:
         self._lock_tau.pack_into(buf, self._lock_tau_at, tau)
         return bytes(buf)
 
-    @functools.lru_cache(maxsize=8)
     def _trajectory_encoder(self, n: int):
+        got = self._trajectories.get(n)
+        if got is not None:
+            return got
+        if len(self._trajectories) >= 8:
+            self._trajectories.clear()
         k = len(self.names)
         point = {'positions': [0.0] * k, 'velocities': [0.0] * k, 'effort': [0.0] * k}
         enc = cdr.RowEncoder(cdr.spec(ACTUATOR_TRAJECTORY.type), {
@@ -180,6 +184,7 @@ class OutputEncoder:
         paths['sec'] = tuple(('points', p, 'time_from_start', 'sec') for p in range(n))
         paths['nanosec'] = tuple(('points', p, 'time_from_start', 'nanosec')
                                  for p in range(n))
+        self._trajectories[n] = enc, paths
         return enc, paths
 
     def trajectory(self, sec: int, nanosec: int, result: DynamicsResult,

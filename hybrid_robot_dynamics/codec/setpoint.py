@@ -665,7 +665,9 @@ def encode_setpoints(stamp_ns: np.ndarray, state: PlatformState, h: float, frame
     stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
     G = np.asarray(state.position, dtype=float)
     zeros = np.zeros((n, 3))
-    lo, up = LOWER_JOINT, UPPER_JOINT
+    # roles by name; with other names (test messages), by position: the first is the lower
+    lo, up = ((LOWER_JOINT, UPPER_JOINT) if set(joint_names) == {LOWER_JOINT, UPPER_JOINT}
+              else tuple(joint_names[:2]))
     cols = {paths['sec']: ((stamp_ns // 1_000_000_000).reshape(-1, 1), '<i4'),
             paths['nanosec']: ((stamp_ns % 1_000_000_000).reshape(-1, 1), '<u4'),
             paths[('transforms', lo)]: (np.hstack([G, zeros, np.ones((n, 1))]), '<f8'),

@@ -1,9 +1,9 @@
 """``setpoint_publisher``: the paper's reference motions (eq. 5) on ``setpoint``.
 
 Publishes ``trajectory_msgs/MultiDOFJointTrajectory`` setpoints (topic, type and QoS from
-:mod:`..interface`; one point each; layout in :mod:`..codec.setpoint`: lower_platform at G with identity rotation, upper_platform at
-G + (0, 0, h) with q_base_upper; twists G_dot / (G_dot, omega); accelerations G_ddot /
-(G_ddot, eps)) at ``rate_hz``, frame ``base_frame``. Stamps come from the node clock: the
+:mod:`..interface`; one point each; layout in :mod:`..codec.setpoint`: lower_platform at G
+with identity rotation, upper_platform at G + (0, 0, h) with q_base_upper; twists G_dot /
+(G_dot, omega); accelerations G_ddot / (G_ddot, eps)) at ``rate_hz``, frame ``base_frame``. Stamps come from the node clock: the
 k-th setpoint is stamped t_start + k / rate_hz (t_start = the clock when publishing starts),
 the time of its sample on the motion, so consumers see an exact grid whatever the timer
 jitter.
@@ -20,8 +20,9 @@ Parameters (read-only: they shape the precomputed trajectory):
   matched this many subscriptions (for runs that must not lose the first samples);
 * ``geometry.module_height`` (h, from the library's table; so the robot's params file applies).
 
-The whole trajectory is encoded to CDR once at start (:func:`..codec.setpoint.encode_setpoints`);
-a timer tick only writes the stamp into one message's bytes and publishes them.
+The whole trajectory is encoded to CDR once at start
+(:func:`..codec.setpoint.encode_setpoints`); a timer tick only writes the stamp into one
+message's bytes and publishes them.
 """
 
 from __future__ import annotations
