@@ -47,7 +47,11 @@ def echo_main(executor_kind: str) -> int:
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from hybrid_robot_dynamics.ros.node import OUTPUT_QOS, SETPOINT_QOS, make_executor, spin
+    from hybrid_robot_dynamics import interface
+    from hybrid_robot_dynamics.ros.node import make_executor, spin
+    from hybrid_robot_dynamics.ros.qos import profile
+
+    OUTPUT_QOS, SETPOINT_QOS = profile(interface.OUTPUT_QOS), profile(interface.SETPOINT_QOS)
 
     rclpy.init()
     node = rclpy.create_node('bench_echo')
@@ -80,7 +84,10 @@ def publisher_main(opts) -> int:
     from builtin_interfaces.msg import Time
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from hybrid_robot_dynamics.ros.node import OUTPUT_QOS
+    from hybrid_robot_dynamics import interface
+    from hybrid_robot_dynamics.ros.qos import profile
+
+    OUTPUT_QOS = profile(interface.OUTPUT_QOS)
 
     msgs, _, _ = setpoints()
     rclpy.init()
@@ -116,14 +123,18 @@ def publisher_main(opts) -> int:
 
 def setpoints():
     from hybrid_robot_dynamics import inverse_dynamics_one, model_from_file
-    from hybrid_robot_dynamics.ros.conversions import setpoint_message, state_points
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from hybrid_robot_dynamics.codec.setpoint import encode_setpoints
     from hybrid_robot_dynamics.trajectories import scenario_state, time_grid
 
     params = ROOT / 'install' / PKG / 'share' / PKG / 'config' / 'hybrid_robot.yaml'
     model = model_from_file(str(params))
     t = time_grid(0.001)
     state = scenario_state('general', t, model.h)
-    msgs = [setpoint_message([p], 'base_link') for p in state_points(state, model.h)]
+    rows = encode_setpoints([0] * len(t), state, model.h, 'base_link')
+    msgs = [deserialize_message(r.tobytes(), MultiDOFJointTrajectory) for r in rows]
     samples = [tuple(tuple(getattr(state, f)[k].tolist()) for f in state.FIELDS)
                for k in range(len(t))]
     t0 = time.perf_counter()

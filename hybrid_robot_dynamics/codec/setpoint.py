@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 import struct
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -164,11 +165,8 @@ def _norm4(S, q):
 
 
 def _bad_finite(S, g, h):
-    total = 0.0
-    for grp in g:
-        for c in grp:
-            total = total + c
-    return S.invert(S.isfinite(total))
+    # one sum: finite only if every term is (an overflow is sorted out by the error)
+    return S.invert(S.isfinite(sum(map(sum, g))))
 
 
 def _err_finite(g, i, lo, up, h):
@@ -259,11 +257,14 @@ _ACC_CHECKS = ((lambda S, g, h: _bad_same(g[AH], g[AG]),
                (lambda S, g, h: _bad_zero(g[EL]), _err_zero(EL, 'angular acceleration')))
 
 
-@functools.lru_cache(maxsize=4)
+_CHECK_TABLE = {(v, a): _BASE_CHECKS + (_VEL_CHECKS if v else ()) + (_ACC_CHECKS if a else ())
+                for v in (False, True) for a in (False, True)}
+
+
 def _CHECKS(nv: int, na: int) -> tuple:
     """The checks of a point with ``nv`` twists and ``na`` accelerations, in order: each a
     ``(bad(S, g, h), error(g, i, lo, up, h))`` pair; ``bad`` runs on floats or arrays."""
-    return _BASE_CHECKS + (_VEL_CHECKS if nv else ()) + (_ACC_CHECKS if na else ())
+    return _CHECK_TABLE[nv != 0, na != 0]
 
 
 def point_sample(i: int, lo: int, up: int, h: float, nv: int, na: int, g: tuple
@@ -271,7 +272,7 @@ def point_sample(i: int, lo: int, up: int, h: float, nv: int, na: int, g: tuple
     """Check point ``i`` (its 12 groups ``g`` of floats; zeros where ``nv`` / ``na`` is 0)
     and return ``((G, G_dot, G_ddot, q_base_upper, omega, eps), mode)``, the arguments of
     :func:`~..dynamics.inverse_dynamics_one`; raise the first :class:`StateError`."""
-    for bad, error in _CHECKS(nv, na):
+    for bad, error in _CHECK_TABLE[nv != 0, na != 0]:
         if bad(_Floats, g, h):
             err = error(g, i, lo, up, h)
             if err is not None:
@@ -370,20 +371,23 @@ class _Structure:
         raise StateError(f, v, r, sample=s)
 
 
-def _groups_from_tuple(vals, a: int, lo: int, up: int, nv: int, na: int) -> tuple:
-    """The 12 groups of one point from a flat tuple of its leaves starting at ``a``:
-    2 transforms (7 each), nv twists (6 each), na accelerations (6 each)."""
-    t0, t1 = a + 7 * lo, a + 7 * up
-    g = [vals[t0:t0 + 3], vals[t0 + 3:t0 + 7], vals[t1:t1 + 3], vals[t1 + 3:t1 + 7]]
-    b = a + 14
+def _group_getter(n: int, lo: int, up: int, nv: int, na: int):
+    """The 12 groups of a one-point layout from its ``n`` leaves (stamp sec and nanosec, 2
+    transforms of 7, ``nv`` twists and ``na`` accelerations of 6) with ``_ZERO3`` appended
+    (the zeros of absent twists or accelerations): one ``itemgetter`` of slices."""
+    sl = []
+    t0, t1 = 2 + 7 * lo, 2 + 7 * up
+    sl += [slice(t0, t0 + 3), slice(t0 + 3, t0 + 7), slice(t1, t1 + 3), slice(t1 + 3, t1 + 7)]
+    b = 16
     for k in (nv, na):
         if k:
             v0, v1 = b + 6 * lo, b + 6 * up
-            g += [vals[v0:v0 + 3], vals[v0 + 3:v0 + 6], vals[v1:v1 + 3], vals[v1 + 3:v1 + 6]]
+            sl += [slice(v0, v0 + 3), slice(v0 + 3, v0 + 6), slice(v1, v1 + 3),
+                   slice(v1 + 3, v1 + 6)]
             b += 12
         else:
-            g += [_ZERO3] * 4
-    return tuple(g)
+            sl += [slice(n, n + 3)] * 4
+    return operator.itemgetter(*sl)
 
 
 def _groups_from_arrays(T, V, A, lo: int, up: int) -> tuple:
@@ -501,6 +505,7 @@ class _Compiled:
             self.values = struct.Struct(vfmt)
             self.nv, self.na = nv, na
             self.mode = mode_of(nv, na)
+            self.groups = _group_getter(len(paths), st.lo, st.up, nv, na)
 
 
 class SetpointCodec:
@@ -533,10 +538,9 @@ class SetpointCodec:
             raise points_error(st.n_points, self.max_points)
         if c.values is not None:
             vals = c.values.unpack_from(data)
-            lo, up = st.lo, st.up
-            g = _groups_from_tuple(vals, 2, lo, up, c.nv, c.na)
-            sample, mode = point_sample(0, lo, up, h, c.nv, c.na, g)
-            return Setpoint(Stamp(vals[0], vals[1]), sample, mode, lo, up)
+            sample, mode = point_sample(0, st.lo, st.up, h, c.nv, c.na,
+                                        c.groups(vals + _ZERO3))
+            return Setpoint(Stamp(vals[0], vals[1]), sample, mode, st.lo, st.up)
         if st.error is not None:
             st.raise_error()
         return self._trajectory(st, np.frombuffer(data, dtype=np.uint8).reshape(1, -1), h)

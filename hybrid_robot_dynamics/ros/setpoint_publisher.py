@@ -3,8 +3,8 @@
 Publishes ``trajectory_msgs/MultiDOFJointTrajectory`` setpoints (topic, type and QoS from
 :mod:`..interface`; one point each; layout in :mod:`..codec.setpoint`: lower_platform at G
 with identity rotation, upper_platform at G + (0, 0, h) with q_base_upper; twists G_dot /
-(G_dot, omega); accelerations G_ddot / (G_ddot, eps)) at ``rate_hz``, frame ``base_frame``. Stamps come from the node clock: the
-k-th setpoint is stamped t_start + k / rate_hz (t_start = the clock when publishing starts),
+(G_dot, omega); accelerations G_ddot / (G_ddot, eps)) at ``rate_hz``, frame
+``base_frame``. Stamps come from the node clock: the k-th setpoint is stamped t_start + k / rate_hz (t_start = the clock when publishing starts),
 the time of its sample on the motion, so consumers see an exact grid whatever the timer
 jitter.
 
