@@ -141,8 +141,12 @@ class Layout:
         """Byte positions of the numeric leaves ``paths`` (all of one kind), in order."""
         if not len(paths):
             return np.empty(0, dtype=np.intp)
-        return np.concatenate([np.arange(o, o + SIZES[k])
-                               for o, k in (self.leaves[p] for p in paths)])
+        leaves = [self.leaves[p] for p in paths]
+        k = SIZES[leaves[0][1]]
+        if any(SIZES[kind] != k for _, kind in leaves):
+            raise ValueError('columns of leaves of different sizes')
+        offs = np.fromiter((o for o, _ in leaves), dtype=np.intp, count=len(leaves))
+        return (offs[:, None] + np.arange(k)).ravel()
 
     def matches(self, rows: np.ndarray) -> np.ndarray:
         """Which rows (N, size) have this layout's fixed bytes."""
@@ -334,6 +338,7 @@ class RowEncoder:
         self.template = np.frombuffer(data, dtype=np.uint8)
         self.data = data
         self.size = len(data)
+        self._columns: dict = {}
 
     def encode(self, columns: dict, n: int) -> np.ndarray:
         """(n, size) uint8 rows; ``columns`` maps a tuple of leaf paths (all of one kind) to
@@ -341,7 +346,9 @@ class RowEncoder:
         rows = np.empty((n, self.size), dtype=np.uint8)
         rows[:] = self.template
         for paths, (values, dtype) in columns.items():
-            cols = self.layout.columns(paths)
+            cols = self._columns.get(paths)
+            if cols is None:
+                cols = self._columns[paths] = self.layout.columns(paths)
             rows[:, cols] = np.ascontiguousarray(values, dtype=dtype).view(np.uint8).reshape(
                 n, -1)
         return rows

@@ -280,10 +280,9 @@ def point_sample(i: int, lo: int, up: int, h: float, nv: int, na: int, g: tuple
     return (g[G_], g[VG], g[AG], g[QU], g[OM], g[EP]), mode_of(nv, na)
 
 
-def point_errors(i: int, lo: int, up: int, h: float, nv: int, na: int, g: tuple
-                 ) -> list:
-    """The same checks on M rows (``g``'s components are (M,) arrays): the first error of
-    each row, or None."""
+def point_errors(i, lo: int, up: int, h: float, nv: int, na: int, g: tuple) -> list:
+    """The same checks on M rows (``g``'s components are (M,) arrays; ``i`` the point index
+    of all rows, or one per row): the first error of each row, or None."""
     n = len(g[0][0])
     errors: list = [None] * n
     open_ = np.ones(n, dtype=bool)
@@ -292,7 +291,7 @@ def point_errors(i: int, lo: int, up: int, h: float, nv: int, na: int, g: tuple
             flagged = np.flatnonzero(bad(_Arrays, g, h) & open_)
             for r in flagged.tolist():
                 row = tuple(tuple(float(c[r]) for c in grp) for grp in g)
-                err = error(row, i, lo, up, h)
+                err = error(row, i if isinstance(i, int) else int(i[r]), lo, up, h)
                 if err is not None:
                     errors[r] = err
                     open_[r] = False
@@ -352,6 +351,8 @@ class _Structure:
         self.lo = self.up = 0
         self.valid_points = 0  # points before the first with bad counts
         self.count_err = None
+        self.plan = None
+        self.times = None
         try:
             self.lo, self.up = check_header(self.frame_id, self.joint_names, self.n_points,
                                             base_frame)
@@ -406,45 +407,98 @@ def _groups_from_arrays(T, V, A, lo: int, up: int) -> tuple:
     return tuple(g)
 
 
+def _plan(st: _Structure) -> list:
+    """How to read the checked points of a layout: per distinct ``(nt, nv, na)``, its point
+    indices and the byte columns of their transforms, twists and accelerations (computed once
+    per layout)."""
+    if st.plan is None:
+        lay = st.layout
+        by_counts: dict = {}
+        for p in range(st.valid_points):
+            by_counts.setdefault(st.counts[p], []).append(p)
+        plan = []
+        for (nt, nv, na), plist in by_counts.items():
+            tr, vel, acc = [], [], []
+            for p in plist:
+                t_, v_, a_ = _leaf_paths(p, nt, nv, na)
+                tr += t_
+                vel += v_
+                acc += a_
+            plan.append((np.array(plist), nv, na, lay.columns(tr), lay.columns(vel),
+                         lay.columns(acc)))
+        st.plan = plan
+    return st.plan
+
+
+def _f8(rows: np.ndarray, cols: np.ndarray, order: str) -> np.ndarray:
+    out = np.ascontiguousarray(rows[:, cols]).view(order + 'f8')
+    return out.astype('f8') if order == '>' else out
+
+
 def _rows_errors(st: _Structure, rows: np.ndarray, h: float):
-    """Per row of one layout: the first error (or None) and the point arrays
-    ``[(T, V, A)]`` of the points that were checked."""
-    lay = st.layout
+    """Per row of one layout: the first error (or None; points in order, each its counts
+    then its values) and, per group of the plan, ``(point indices, T, V, A)``: the (n, k, 2, 7)
+    transforms and (n, k, nv | na, 6) twists and accelerations of its k points."""
     n = len(rows)
-    errors: list = [None] * n
     if st.error is not None:
         f, v, r, s = st.error
-        return [StateError(f, v, r, sample=s) for _ in range(n)], []
+        return [StateError(f, v, r, sample=s) for _ in range(n)], {}
+    order = st.layout.order
+    first: list = [None] * n  # (point, error)
     points = []
-    for p in range(st.valid_points):
-        nt, nv, na = st.counts[p]
-        tr, vel, acc = _leaf_paths(p, nt, nv, na)
-        T = cdr.gather(rows, lay, tr).reshape(n, 2, 7)
-        V = cdr.gather(rows, lay, vel).reshape(n, nv, 6)
-        A = cdr.gather(rows, lay, acc).reshape(n, na, 6)
-        points.append((T, V, A))
-        for r, err in enumerate(point_errors(p, st.lo, st.up, h, nv, na,
-                                             _groups_from_arrays(T, V, A, st.lo, st.up))):
-            if err is not None and errors[r] is None:
-                errors[r] = err
+    for plist, nv, na, tc, vc, ac in _plan(st):
+        k = len(plist)
+        T = _f8(rows, tc, order).reshape(n, k, 2, 7)
+        V = _f8(rows, vc, order).reshape(n, k, nv, 6)
+        A = _f8(rows, ac, order).reshape(n, k, na, 6)
+        points.append((plist, T, V, A))
+        errs = point_errors(np.tile(plist, n), st.lo, st.up, h, nv, na, _groups_from_arrays(
+            T.reshape(n * k, 2, 7), V.reshape(n * k, nv, 6), A.reshape(n * k, na, 6),
+            st.lo, st.up))
+        for r, err in enumerate(errs):
+            if err is not None:
+                m, p = divmod(r, k)
+                p = int(plist[p])
+                if first[m] is None or p < first[m][0]:
+                    first[m] = (p, err)
+    errors = [e[1] if e is not None else None for e in first]
     if st.count_err is not None:
         f, v, r_, s = st.count_err
-        for r in range(n):
-            if errors[r] is None:
-                errors[r] = StateError(f, v, r_, sample=s)
+        for m in range(n):
+            if errors[m] is None:
+                errors[m] = StateError(f, v, r_, sample=s)
     return errors, points
 
 
-def _state_of(points, lo: int, up: int, p: int, rows=slice(None)) -> PlatformState:
-    T, V, A = points[p]
-    T, V, A = T[rows], V[rows], A[rows]
-    n = len(T)
-    zeros = np.zeros((n, 3))
-    return PlatformState(
-        position=T[:, lo, 0:3], velocity=V[:, lo, 0:3] if V.shape[1] else zeros,
-        acceleration=A[:, lo, 0:3] if A.shape[1] else zeros, quaternion=T[:, up, 3:7],
-        angular_velocity=V[:, up, 3:6] if V.shape[1] else zeros,
-        angular_acceleration=A[:, up, 3:6] if A.shape[1] else zeros)
+def _state_of(points, lo: int, up: int, n_points: int, rows=slice(None)) -> PlatformState:
+    """The platform states of every point (a message of n rows: point-major within a row,
+    ``n_rows * n_points`` samples) from :func:`_rows_errors`' groups."""
+    out = None
+    for plist, T, V, A in points:
+        T, V, A = T[rows], V[rows], A[rows]
+        n = len(T)
+        if out is None:
+            out = [np.zeros((n, n_points, 3)), np.zeros((n, n_points, 3)),
+                   np.zeros((n, n_points, 3)), np.zeros((n, n_points, 4)),
+                   np.zeros((n, n_points, 3)), np.zeros((n, n_points, 3))]
+        out[0][:, plist] = T[:, :, lo, 0:3]
+        out[3][:, plist] = T[:, :, up, 3:7]
+        if V.shape[2]:
+            out[1][:, plist] = V[:, :, lo, 0:3]
+            out[4][:, plist] = V[:, :, up, 3:6]
+        if A.shape[2]:
+            out[2][:, plist] = A[:, :, lo, 0:3]
+            out[5][:, plist] = A[:, :, up, 3:6]
+    return PlatformState(*(a.reshape(-1, a.shape[2]) for a in out))
+
+
+def _first_point(points, lo: int, up: int, rows) -> PlatformState:
+    """Point 0 of each row (a one-point state per message)."""
+    for plist, T, V, A in points:
+        if plist[0] == 0:
+            one = [(plist[:1], T[:, :1], V[:, :1], A[:, :1])]
+            return _state_of(one, lo, up, 1, rows)
+    raise AssertionError('no point 0')  # pragma: no cover - point 0 is always checked
 
 
 def _parse_error(err: cdr.CdrError, max_points: int | None) -> StateError:
@@ -564,17 +618,18 @@ class SetpointCodec:
             raise errors[0]
         lay = st.layout
         lo, up = st.lo, st.up
-        states = [_state_of(points, lo, up, p) for p in range(st.n_points)]
-        state = PlatformState(*(np.concatenate([getattr(s, f) for s in states])
-                                for f in PlatformState.FIELDS))
+        state = _state_of(points, lo, up, st.n_points)
         sample = tuple(tuple(getattr(state, f)[0].tolist()) for f in PlatformState.FIELDS)
         nv, na = st.counts[0][1:]
         stamp = Stamp(int(cdr.gather(rows, lay, [('header', 'stamp', 'sec')], 'i4')[0, 0]),
                       int(cdr.gather(rows, lay, [('header', 'stamp', 'nanosec')], 'u4')[0, 0]))
-        times = [(int(cdr.gather(rows, lay, [('points', p, 'time_from_start', 'sec')],
-                                 'i4')[0, 0]),
-                  int(cdr.gather(rows, lay, [('points', p, 'time_from_start', 'nanosec')],
-                                 'u4')[0, 0])) for p in range(st.n_points)]
+        if st.times is None:
+            st.times = (
+                [('points', p, 'time_from_start', 'sec') for p in range(st.n_points)],
+                [('points', p, 'time_from_start', 'nanosec') for p in range(st.n_points)])
+        sec = cdr.gather(rows, lay, st.times[0], 'i4')[0].tolist()
+        nsec = cdr.gather(rows, lay, st.times[1], 'u4')[0].tolist()
+        times = list(zip(sec, nsec))
         return Setpoint(stamp, sample, mode_of(nv, na), lo, up, state, times)
 
 
@@ -618,7 +673,7 @@ def decode_batch(buf, offset: np.ndarray, size: np.ndarray, h: float, base_frame
             rejected.extend((int(j), e) for j, e in zip(where, errs) if e is not None)
             if ok.any():
                 parts.append((where[ok], cdr.stamp_ns(sub[ok], lay),
-                              _state_of(points, st.lo, st.up, 0, ok)))
+                              _first_point(points, st.lo, st.up, ok)))
     rejected.sort(key=lambda t: t[0])
     if not parts:
         e3, e4 = np.empty((0, 3)), np.empty((0, 4))
