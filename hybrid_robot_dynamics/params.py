@@ -23,6 +23,7 @@ DOUBLE = 'double'
 DOUBLE_ARRAY = 'double_array'
 STRING = 'string'
 INTEGER = 'integer'
+BOOL = 'bool'
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,8 @@ class ParamSpec:
         """The valid range in words, for messages and descriptors."""
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.type == BOOL:
+            return 'true or false'
         parts = []
         if self.low is not None:
             parts.append(f'{">" if self.low_open else ">="} {self.low:g}')
@@ -160,6 +163,24 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'that many points in 1 ms)', low=1, high=1_000_000),
 )
 
+SCENARIO_NAMES = ('general', 'vertical_yaw', 'x_roll')
+"""The paper's eq. 5 reference motions (``trajectories.SCENARIOS``; a test checks they agree)."""
+
+PUBLISHER_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('rate_hz', DOUBLE, 1000.0, 'Hz', 'publish rate (the 3 s pass is precomputed: '
+              'at most 30,001 setpoints)', low=0.0, low_open=True, high=10_000.0,
+              read_only=True),
+    ParamSpec('scenario', STRING, 'general', '', 'reference motion (paper eq. 5)',
+              choices=SCENARIO_NAMES, read_only=True),
+    ParamSpec('loop', BOOL, False, '', 'true: play forward and backward forever; false: one '
+              'pass, then idle', read_only=True),
+    ParamSpec('wait_for_subscribers', INTEGER, 0, '', 'matched subscriptions of setpoint to '
+              'wait for before starting', low=0, high=1000, read_only=True),
+    next(p for p in NODE_PARAMETERS if p.name == 'base_frame'),
+)
+"""The parameters of ``setpoint_publisher`` (with ``geometry.module_height`` of the model
+table; ``base_frame`` is the node's)."""
+
 MODEL_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in MODEL_PARAMETERS)
 _SPECS: dict[str, ParamSpec] = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS}
 
@@ -188,18 +209,22 @@ def defaults(table: Iterable[ParamSpec] = MODEL_PARAMETERS) -> dict[str, Any]:
             for p in table}
 
 
-def coerce(name: str, value: Any) -> Any:
+def coerce(name: str, value: Any, table: Mapping[str, ParamSpec] | None = None) -> Any:
     """Check ``value`` against the declaration of ``name`` and return it in canonical form.
 
     Doubles come back as ``float`` (an ``int`` is accepted and converted), arrays as a
     ``list`` of ``float``, strings as ``str``. Raises :class:`ParameterError` naming the
     parameter and the value for a wrong type, a wrong length, a non-finite number or a value
-    outside the declared range.
+    outside the declared range. ``table`` (name -> spec) is searched first (e.g. the
+    ``setpoint_publisher`` table), then the model and node tables.
     """
-    try:
-        p = spec(name)
-    except ParameterError as err:
-        raise ParameterError(name, value, err.reason) from None
+    if table is not None and name in table:
+        p = table[name]
+    else:
+        try:
+            p = spec(name)
+        except ParameterError as err:
+            raise ParameterError(name, value, err.reason) from None
     if p.type == STRING:
         if not isinstance(value, str):
             raise ParameterError(name, value, f'expected a string, {p.range_text()}')
@@ -208,6 +233,11 @@ def coerce(name: str, value: Any) -> Any:
         return value
     if p.type == DOUBLE:
         return _check_number(p, name, value)
+    if p.type == BOOL:
+        if not isinstance(value, bool):
+            raise ParameterError(name, value, 'expected true or false, got '
+                                 + type(value).__name__)
+        return value
     if p.type == INTEGER:
         if isinstance(value, bool) or not isinstance(value, int):
             try:

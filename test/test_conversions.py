@@ -14,10 +14,11 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from hybrid_robot_dynamics import (SingularConfigurationError, StateError,
+from hybrid_robot_dynamics import (HybridRobotError, SingularConfigurationError, StateError,
                                    WorkspaceError, default_model,
                                    inverse_dynamics, inverse_dynamics_one, scenario_state)
-from hybrid_robot_dynamics.params import MODEL_PARAMETERS, NODE_PARAMETERS
+from hybrid_robot_dynamics.params import (MODEL_PARAMETERS, NODE_PARAMETERS,
+                                          PUBLISHER_PARAMETERS, SCENARIO_NAMES, coerce)
 import msg_helpers as conv
 from hybrid_robot_dynamics.ros import parameters as rp
 
@@ -172,14 +173,16 @@ def test_output_checks():
             conv.check_six_finite(bad, 'x')
 
 
-@pytest.mark.parametrize('spec', MODEL_PARAMETERS + NODE_PARAMETERS, ids=lambda s: s.name)
+@pytest.mark.parametrize('spec', MODEL_PARAMETERS + NODE_PARAMETERS + PUBLISHER_PARAMETERS[:-1],
+                         ids=lambda s: s.name)
 def test_descriptors(spec):
     d = rp.descriptor(spec)
     assert d.name == spec.name and d.read_only == spec.read_only
     assert d.type == {'double': ParameterType.PARAMETER_DOUBLE,
                       'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
                       'string': ParameterType.PARAMETER_STRING,
-                      'integer': ParameterType.PARAMETER_INTEGER}[spec.type]
+                      'integer': ParameterType.PARAMETER_INTEGER,
+                      'bool': ParameterType.PARAMETER_BOOL}[spec.type]
     assert spec.description in d.description
     if spec.unit:
         assert f'[{spec.unit}]' in d.description
@@ -223,3 +226,21 @@ def test_limit_errors_and_clamped_results():
     assert np.array_equal(cb.power, cb.force * batch.velocity)
     with pytest.raises(conv.OutputError, match='lock_torque'):
         conv.check_result(res._replace(lock_torque=math.nan))
+
+
+def test_publisher_table():
+    from hybrid_robot_dynamics.trajectories import SCENARIOS
+    assert tuple(SCENARIOS) == SCENARIO_NAMES
+    table = {p.name: p for p in PUBLISHER_PARAMETERS}
+    assert coerce('loop', True, table) is True
+    assert coerce('wait_for_subscribers', 3, table) == 3
+    assert coerce('rate_hz', 100, table) == 100.0
+    for name, bad in (('loop', 1), ('wait_for_subscribers', -1), ('wait_for_subscribers', 1.5),
+                      ('rate_hz', 0.0), ('rate_hz', 1e5), ('scenario', 'circle')):
+        with pytest.raises(HybridRobotError) as info:
+            coerce(name, bad, table)
+        assert info.value.field == name
+    assert coerce('max_points', 7) == 7
+    for bad in (0, True, 2.0):
+        with pytest.raises(HybridRobotError):
+            coerce('max_points', bad)

@@ -4,13 +4,15 @@ Publishes ``trajectory_msgs/MultiDOFJointTrajectory`` setpoints (topic, type and
 :mod:`..interface`; one point each; layout in :mod:`..codec.setpoint`: lower_platform at G
 with identity rotation, upper_platform at G + (0, 0, h) with q_base_upper; twists G_dot /
 (G_dot, omega); accelerations G_ddot / (G_ddot, eps)) at ``rate_hz``, frame
-``base_frame``. Stamps come from the node clock: the k-th setpoint is stamped t_start + k / rate_hz (t_start = the clock when publishing starts),
-the time of its sample on the motion, so consumers see an exact grid whatever the timer
-jitter.
+``base_frame``. Stamps come from the node clock: the k-th setpoint is stamped
+t_start + k / rate_hz (t_start = the clock when publishing starts), the time of its sample
+on the motion, so consumers see an exact grid whatever the timer jitter.
 
-Parameters (read-only: they shape the precomputed trajectory):
+Parameters (declared in ``params.PUBLISHER_PARAMETERS``; read-only: they shape the
+precomputed trajectory):
 
-* ``scenario`` (``general`` | ``vertical_yaw`` | ``x_roll``), ``rate_hz`` (default 1000.0);
+* ``scenario`` (``general`` | ``vertical_yaw`` | ``x_roll``), ``rate_hz`` (default 1000.0, at
+  most 10 kHz);
 * ``loop`` (default false): false publishes one pass t = 0, 1/rate_hz, ..., 3 s, logs that
   the pass is complete and then idles (keeps running, publishes nothing) until shut down;
   true plays the motion forward and backward, over and over (the time-reversed motion has
@@ -18,6 +20,7 @@ Parameters (read-only: they shape the precomputed trajectory):
   velocity and acceleration: s_dot = 0 at both ends and s_ddot matches);
 * ``wait_for_subscribers`` (default 0): do not start until the ``setpoint`` publisher has
   matched this many subscriptions (for runs that must not lose the first samples);
+* ``base_frame`` (the node's parameter: frame id of the setpoints);
 * ``geometry.module_height`` (h, from the library's table; so the robot's params file applies).
 
 The whole trajectory is encoded to CDR once at start
@@ -32,17 +35,14 @@ import sys
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from .. import interface
 from ..codec.setpoint import encode_setpoints, setpoint_encoder
 from ..dynamics import PlatformState
-from ..errors import HybridRobotError
-from ..params import spec
-from ..trajectories import SCENARIOS, scenario_state, time_grid
+from ..params import PUBLISHER_PARAMETERS, coerce, spec
+from ..trajectories import scenario_state, time_grid
 from .node import init_or_explain, run
 from .parameters import declare_table
 from .qos import endpoint
@@ -50,40 +50,21 @@ from .qos import endpoint
 NODE_NAME = 'setpoint_publisher'
 
 
-def _ro(description: str, constraints: str = '') -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, additional_constraints=constraints,
-                               read_only=True)
-
-
 class SetpointPublisher(Node):
     """See the module docstring."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        over = getattr(self, '_parameter_overrides', {})
-        given = over.get('rate_hz')
-        if given is not None and given.type_ == Parameter.Type.INTEGER:
-            over['rate_hz'] = Parameter('rate_hz', Parameter.Type.DOUBLE, float(given.value))
-        self._rate_hz = float(self.declare_parameter(
-            'rate_hz', 1000.0, _ro('publish rate [Hz]', '> 0')).value)
-        self._scenario = self.declare_parameter(
-            'scenario', 'general', _ro('reference motion (paper eq. 5)',
-                                       'one of ' + ', '.join(SCENARIOS))).value
-        self._loop = bool(self.declare_parameter(
-            'loop', False, _ro('true: play forward and backward forever; false: one pass '
-                               'then idle')).value)
-        self._wait_for = int(self.declare_parameter(
-            'wait_for_subscribers', 0, _ro('matched subscriptions to wait for before '
-                                           'starting', '>= 0')).value)
-        self._frame = self.declare_parameter(
-            'base_frame', interface.BASE_FRAME_DEFAULT, _ro('frame id of the setpoints')).value
-        values = declare_table(self, [spec('geometry.module_height')])
-        h = values['geometry.module_height']
-        if not self._rate_hz > 0 or not np.isfinite(self._rate_hz):
-            raise HybridRobotError('rate_hz', self._rate_hz, 'must be a positive number of Hz')
-        if self._scenario not in SCENARIOS:
-            raise HybridRobotError('scenario', self._scenario,
-                                   'must be one of ' + ', '.join(SCENARIOS))
+        table = PUBLISHER_PARAMETERS + (spec('geometry.module_height'),)
+        values = declare_table(self, table)
+        specs = {p.name: p for p in table}
+        v = {name: coerce(name, values[name], specs) for name in specs}
+        self._rate_hz = v['rate_hz']
+        self._scenario = v['scenario']
+        self._loop = v['loop']
+        self._wait_for = v['wait_for_subscribers']
+        self._frame = v['base_frame']
+        h = v['geometry.module_height']
         t = time_grid(1.0 / self._rate_hz)
         state = scenario_state(self._scenario, t, h)
         if self._loop and len(t) > 2:
