@@ -223,3 +223,35 @@ def test_max_points_rejected_from_the_count(link):
     forces, _, _ = link.exchange(ok)
     close(forces.data, inverse_dynamics_one(MODEL, *(getattr(state, f)[0] for f in
                                                      state.FIELDS)).force, what='point 0')
+
+
+def test_max_points_is_a_live_parameter(link):
+    """``ros2 param set /inverse_dynamics max_points 2``: a 3-point setpoint is then rejected;
+    0 is refused naming the parameter, a double by the parameter's static type."""
+    import numpy as np
+    from rclpy.parameter import Parameter
+
+    client = rh.attach_parameter_client(link)
+
+    def set_(value):
+        res = link.side.call(client.set_parameters([Parameter('max_points', value=value)]),
+                             what='set max_points')
+        return res.results[0]
+
+    t = np.linspace(0.0, 3.0, 3)
+    state = scenario_state('general', t, MODEL.h)
+    try:
+        assert set_(2).successful
+        r = set_(0)
+        assert not r.successful and 'max_points' in r.reason, r.reason
+        assert not set_(2.5).successful  # rclpy's static typing
+        msg = conv.setpoint_message(conv.state_points(state, MODEL.h, times=t), 'base_link',
+                                    link.stamp())
+        diag = link.reject(msg, 'points')
+        assert 'max_points = 2' in diag_value(diag, 'last rejection reason')
+    finally:
+        assert set_(100).successful
+    forces, _, _ = link.exchange(conv.setpoint_message(
+        conv.state_points(state, MODEL.h, times=t), 'base_link', link.stamp()))
+    close(forces.data, inverse_dynamics_one(MODEL, *(getattr(state, f)[0] for f in
+                                                     state.FIELDS)).force, what='point 0')
