@@ -358,3 +358,16 @@ def test_setpoint_encoder_round_trip():
     assert m.joint_names == ['lower_platform', 'upper_platform']
     assert m.points[0].transforms[1].translation.z == state.position[7][2] + H
     assert math.isclose(m.points[0].transforms[1].rotation.w, state.quaternion[7][3])
+
+
+def test_layers_import_one_way():
+    """The codec imports no rclpy; the bag layer never imports the ROS layer."""
+    import pathlib
+    import re
+    pkg = pathlib.Path(__file__).resolve().parents[1] / 'hybrid_robot_dynamics'
+    for f in sorted((pkg / 'codec').glob('*.py')):
+        assert not re.search(r'^\s*(import|from)\s+rclpy', f.read_text(), re.M), f
+    for f in sorted((pkg / 'bag').glob('*.py')):
+        text = f.read_text()
+        assert not re.search(r'^\s*from\s+(\.\.ros|hybrid_robot_dynamics\.ros)\b', text, re.M), f
+        assert not re.search(r'^\s*import\s+hybrid_robot_dynamics\.ros\b', text, re.M), f

@@ -299,9 +299,14 @@ def point_errors(i, lo: int, up: int, h: float, nv: int, na: int, g: tuple) -> l
 
 
 def error_text(err: HybridRobotError) -> str:
-    """One line for a report: ``field: reason (value: ...)``."""
-    shown = '' if err.value is None else f' (value: {err.value!r})'
-    return f'{err.field}: {err.reason}{shown}'
+    """One line for a report: ``field: reason (value: ...)``, the value quoted up to 200
+    characters."""
+    if err.value is None:
+        return f'{err.field}: {err.reason}'
+    shown = repr(err.value)
+    if len(shown) > 200:
+        shown = shown[:197] + '...'
+    return f'{err.field}: {err.reason} (value: {shown})'
 
 
 _LIB_FIELD_PATHS = {'position': G_, 'velocity': VG, 'acceleration': AG, 'quaternion': QU,
@@ -572,6 +577,8 @@ class SetpointCodec:
     """
 
     MAX_LAYOUTS = 32
+    MAX_CACHED_BYTES = 1 << 16
+    """Layouts of larger messages are not kept (each keeps a copy of its message)."""
 
     def __init__(self, base_frame: str, max_points: int):
         self.base_frame = base_frame
@@ -605,6 +612,8 @@ class SetpointCodec:
         except cdr.CdrError as err:
             raise _parse_error(err, self.max_points) from None
         c = _Compiled(_Structure(lay, self.base_frame))
+        if len(data) > self.MAX_CACHED_BYTES:
+            return c
         if self._cached >= self.MAX_LAYOUTS:
             self._cache.clear()
             self._cached = 0
