@@ -139,9 +139,12 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
               'below 1e-6 are always refused as singular)', low=0.0),
 )
 
-MAX_POINTS_DEFAULT = 100
-"""Default of ``max_points``: measured, the node decodes, checks and computes a setpoint of
-this many points in about 1 ms (a 1 kHz control period)."""
+MAX_POINTS_DEFAULT = 20
+"""Default of ``max_points``. Measured on the 2-core development machine (loaded): a
+multi-point setpoint costs about 1 ms whatever its length (decoding, the checks, the batch
+call, the trajectory message); its points add about 5 us each once their layout is known and
+about 50 us each the first time a layout is seen (the CDR walk). 20 points keep that added
+cost within one 1 ms control period (1 kHz) in both cases."""
 
 NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('base_frame', STRING, 'base_link', '',
@@ -158,9 +161,9 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               choices=('reject', 'clamp')),
     ParamSpec('max_points', INTEGER, MAX_POINTS_DEFAULT, '',
               'most points a setpoint may carry; a longer one is rejected from the CDR length '
-              'of its points before anything is decoded (the default keeps one setpoint '
-              'within a 1 ms control period: the node decodes, checks and computes about '
-              'that many points in 1 ms)', low=1, high=1_000_000),
+              'of its points before anything is decoded (the default keeps the cost the '
+              'points add to a setpoint within one 1 ms control period)', low=1,
+              high=1_000_000),
 )
 
 SCENARIO_NAMES = ('general', 'vertical_yaw', 'x_roll')

@@ -204,7 +204,7 @@ def test_diagnostics_content(link):
 
 
 def test_max_points_rejected_from_the_count(link):
-    """A setpoint with more points than max_points (default 100) is rejected, naming points
+    """A setpoint with more points than max_points (its default) is rejected, naming points
     and the count; one with max_points points is computed; a parameter set changes the
     bound."""
     import numpy as np
@@ -250,7 +250,8 @@ def test_max_points_is_a_live_parameter(link):
         diag = link.reject(msg, 'points')
         assert 'max_points = 2' in diag_value(diag, 'last rejection reason')
     finally:
-        assert set_(100).successful
+        from hybrid_robot_dynamics.params import spec
+        assert set_(spec('max_points').default).successful
     forces, _, _ = link.exchange(conv.setpoint_message(
         conv.state_points(state, MODEL.h, times=t), 'base_link', link.stamp()))
     close(forces.data, inverse_dynamics_one(MODEL, *(getattr(state, f)[0] for f in

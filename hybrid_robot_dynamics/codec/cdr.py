@@ -165,6 +165,19 @@ class Layout:
         return [(a, b) for a, b in runs]
 
 
+@functools.lru_cache(maxsize=None)
+def _flat(t) -> bool:
+    """Whether a type holds numbers only (no string, sequence or bool): its layout from an
+    aligned start is the same wherever it starts."""
+    if isinstance(t, str):
+        return t not in ('string', 'bool')
+    if t[0] == 'seq':
+        return False
+    if t[0] == 'array':
+        return _flat(t[2])
+    return all(_flat(sub) for _, sub in t)
+
+
 def _read_string(buf: bytes, pos: int, n: int) -> str:
     raw = buf[pos:pos + n]
     cut = raw.find(b'\x00')
@@ -185,6 +198,13 @@ def walk(data, type_spec, max_counts: dict | None = None) -> Layout:
         raise CdrError(f'unsupported CDR encapsulation {buf[:2].hex()}')
     order, max_align = _KINDS[buf[1]]
     fixed: list[tuple[int, int]] = [(0, 2)]
+    counted: list[tuple[int, int]] = []  # (position, value) of every sequence length read
+    early = [0]  # how many message types ended early (a sequence longer than the bytes left)
+    leaf_log: list = []  # every leaf in the order found (slices of it are one element's)
+
+    def leaf(path, where) -> None:
+        lay.leaves[path] = where
+        leaf_log.append((path, where))
     lay = Layout(len(buf), np.empty(0, dtype=np.intp), np.frombuffer(buf, dtype=np.uint8),
                  order)
     u32 = struct.Struct(order + 'I').unpack_from
@@ -228,8 +248,54 @@ def walk(data, type_spec, max_counts: dict | None = None) -> Layout:
             if not read(sub, path + (name,)):
                 for name2, sub2 in t[k:]:
                     defaults(sub2, path + (name2,))
+                early[0] += 1
                 return False
         return True
+
+    def repeat(sub, path, n) -> None:
+        """Elements 1..n-1 of a sequence of messages: where an element's fixed bytes (counts,
+        strings) equal element 0's at the same place, one element size further on, and every
+        count still fits the bytes left there, it has element 0's layout shifted: copied
+        instead of read (the result is the same as reading it)."""
+        nonlocal pos
+        start = pos
+        marks = (len(leaf_log), len(lay.strings), len(lay.counts), len(lay.values),
+                 len(fixed), len(counted), early[0])
+        read(sub, path + (0,))
+        step = pos - start
+        i = 1
+        if early[0] == marks[6] and step > 0 and step % max_align == 0:
+            cut = len(path) + 1
+            leaves = [(p[cut:], o - start, k) for p, (o, k) in leaf_log[marks[0]:]]
+            strings = [(p[cut:], v) for p, v in list(lay.strings.items())[marks[1]:]]
+            counts = [(p[cut:], v) for p, v in list(lay.counts.items())[marks[2]:]]
+            values = [(p[cut:], v) for p, v in list(lay.values.items())[marks[3]:]]
+            runs = [(a - start, b - start) for a, b in fixed[marks[4]:]]
+            tpl = [buf[start + a:start + b] for a, b in runs]
+            cpos = [(q - start, c) for q, c in counted[marks[5]:]]
+            while i < n:
+                base = start + i * step
+                if base + step > size:
+                    break
+                if any(buf[base + a:base + b] != t_ for (a, b), t_ in zip(runs, tpl)):
+                    break
+                if any(c > size - (base + q + 4) for q, c in cpos):
+                    break
+                pre = path + (i,)
+                new = [(pre + p, (base + o, k)) for p, o, k in leaves]
+                lay.leaves.update(new)
+                leaf_log.extend(new)
+                for p, v in strings:
+                    lay.strings[pre + p] = v
+                for p, v in counts:
+                    lay.counts[pre + p] = v
+                for p, v in values:
+                    lay.values[pre + p] = v
+                fixed.extend((base + a, base + b) for a, b in runs)
+                i += 1
+            pos = start + i * step
+        for j in range(i, n):
+            read(sub, path + (j,))
 
     def read(t, path) -> bool:
         nonlocal pos
@@ -252,7 +318,7 @@ def walk(data, type_spec, max_counts: dict | None = None) -> Layout:
                 fixed.append((pos, pos + 1))
                 lay.values[path] = bool(buf[pos])
             else:
-                lay.leaves[path] = (pos, t)
+                leaf(path, (pos, t))
             pos += k
             return True
         if t[0] == 'seq' or t[0] == 'array':
@@ -262,6 +328,7 @@ def walk(data, type_spec, max_counts: dict | None = None) -> Layout:
                 need(pos, 4, path)
                 (n,) = u32(buf, pos)
                 fixed.append((pos, pos + 4))
+                counted.append((pos, n))
                 pos += 4
                 limit = limits.get(path)
                 if limit is None:
@@ -275,6 +342,32 @@ def walk(data, type_spec, max_counts: dict | None = None) -> Layout:
                 lay.counts[path] = n
             else:
                 n, sub = t[1], t[2]
+            if n > 1 and _flat(sub):
+                # elements of numbers only: the first one read, the others at the same
+                # offsets one element size further (when that size keeps the alignment)
+                start = pos
+                before = len(leaf_log)
+                read(sub, path + (0,))
+                step = pos - start
+                if step % max_align == 0 and step > 0:
+                    need(pos, (n - 1) * step, path)
+                    first = leaf_log[before:]
+                    cut = len(path)
+                    first = [(p[cut + 1:], o, k) for p, (o, k) in first]
+                    for i in range(1, n):
+                        shift = i * step
+                        pre = path + (i,)
+                        new = [(pre + p, (o + shift, k)) for p, o, k in first]
+                        lay.leaves.update(new)
+                        leaf_log.extend(new)
+                    pos = start + n * step
+                    return True
+                for i in range(1, n):
+                    read(sub, path + (i,))
+                return True
+            if n > 1 and isinstance(sub, tuple) and sub and not isinstance(sub[0], str):
+                repeat(sub, path, n)
+                return True
             for i in range(n):
                 read(sub, path + (i,))
             return True
