@@ -42,12 +42,13 @@ def _bits(a):
 
 def _base_messages():
     """Valid setpoints of several layouts: 1 point (dynamic, quasi-static, one of the two
-    missing, either joint order), 2 and 3 points, another frame id length."""
-    state = scenario_state('general', np.linspace(0.1, 2.9, 6), H)
+    missing, either joint order), 2, 3 and 6 points, another frame id length."""
+    state = scenario_state('general', np.linspace(0.1, 2.9, 12), H)
     out = []
     for k in range(6):
-        pts = mh.state_points(state.slice(slice(k, k + 1 + (k % 3))), H, dynamic=k != 1,
-                              times=[0.0, 0.25, 0.5][:1 + k % 3])
+        n = 6 if k == 4 else 1 + k % 3
+        pts = mh.state_points(state.slice(slice(k, k + n)), H, dynamic=k != 1,
+                              times=[0.25 * j for j in range(n)])
         msg = mh.setpoint_message(pts, 'base_link', Time(sec=100 + k, nanosec=12345 * k))
         if k == 2:
             msg.joint_names.reverse()
