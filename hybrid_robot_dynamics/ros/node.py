@@ -177,7 +177,7 @@ class InverseDynamicsNode(Node):
             check_result(res)
             res, violation = self._within_limits(model, res)
         except HybridRobotError as err:
-            self._reject(err)
+            self._reject(_detached(err))
             return
         except Exception as err:  # noqa: BLE001 - never die in a callback
             self._reject(OutputError('setpoint', None, f'internal error: {err!r}'))
@@ -473,6 +473,15 @@ class InverseDynamicsNode(Node):
                 else:
                     self._stop_hold()
         self._mark_diagnostics()
+
+
+def _detached(err: BaseException) -> BaseException:
+    """``err`` without its traceback and chained errors: a stored error keeps no frame, so
+    no message bytes, alive."""
+    err.__traceback__ = None
+    err.__context__ = None
+    err.__cause__ = None
+    return err
 
 
 def _short(value) -> str:
