@@ -25,6 +25,15 @@ point: :func:`point_sample`) or numpy columns (many points or messages:
 :func:`point_errors`); both give the same :class:`~..errors.StateError`: its ``field`` is the
 message path of the offending value (``points[0].transforms[1].rotation``), ``value`` the
 values, ``reason`` the rule. Tolerances: :mod:`..interface`.
+
+A setpoint is rejected, in this order, for: bytes rclpy cannot deserialize (field
+``setpoint``); more than ``max_points`` points (``points``); another frame id; missing,
+unknown or repeated joints; no points; then point by point, its array lengths (2 transforms,
+0 or 2 twists and accelerations), a value that is not finite, a lower quaternion that is not
+unit or not the identity, an upper quaternion that is not unit, an upper platform not at
+G + (0, 0, h), an upper linear velocity or acceleration that differs from the lower one, a
+lower angular velocity or acceleration that is not zero. The library then rejects poses out
+of the workspace or near a singularity (:func:`message_error` names their message path).
 """
 
 from __future__ import annotations
@@ -46,9 +55,10 @@ from . import cdr
 
 SETPOINT_TYPE = SETPOINT.type
 _ZERO3 = (0.0, 0.0, 0.0)
-__all__ = ['MODES', 'SETPOINT_TYPE', 'SetpointCodec', 'Decoded', 'decode_batch',
-           'point_sample', 'point_errors', 'check_header', 'count_error', 'message_error',
-           'points_error', 'error_text', 'setpoint_encoder', 'encode_setpoints']
+__all__ = ['MODES', 'SETPOINT_TYPE', 'Setpoint', 'SetpointCodec', 'Stamp', 'Decoded',
+           'decode_batch', 'joint_indices', 'check_header', 'count_error', 'points_error',
+           'point_sample', 'point_errors', 'mode_of', 'message_error', 'error_text',
+           'setpoint_spec', 'setpoint_encoder', 'encode_setpoints']
 
 
 @functools.lru_cache(maxsize=None)
