@@ -140,11 +140,12 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
 )
 
 MAX_POINTS_DEFAULT = 20
-"""Default of ``max_points``. Measured on the 2-core development machine (loaded): a
-multi-point setpoint costs about 1 ms whatever its length (decoding, the checks, the batch
-call, the trajectory message); its points add about 5 us each once their layout is known and
-about 50 us each the first time a layout is seen (the CDR walk). 20 points keep that added
-cost within one 1 ms control period (1 kHz) in both cases."""
+"""Default of ``max_points``. Measured on the 2-core development machine (shared): a
+setpoint with several points costs about 1 ms whatever its length (about 0.6 ms the batch
+library call, 0.15 ms decoding and checking, the rest the outputs); its points add about
+5 us each once their layout is known and about 40 us each the first time a layout is seen
+(the CDR walk). 20 points keep what the points add within one 1 ms control period (1 kHz)
+in both cases."""
 
 NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('base_frame', STRING, 'base_link', '',
