@@ -395,3 +395,25 @@ def test_a_rejected_setpoint_keeps_no_bytes_alive():
         assert (held == 0) if detach else (held > 0), (detach, held)
         del kept
         gc.collect()
+
+
+def test_nested_sequence_longer_than_the_bytes_left_is_read_as_rclpy_reads_it():
+    """rclpy's generated code stops a nested message whose sequence length exceeds the bytes
+    left (its fields keep their defaults) and carries on: a 2-point setpoint whose second
+    point claims 2**30 transforms deserializes, with that point empty."""
+    state = scenario_state('general', np.linspace(0.0, 3.0, 2), H)
+    msg = mh.setpoint_message(mh.state_points(state, H, times=[0.0, 1.5]), 'base_link')
+    data = bytearray(serialize_message(msg))
+    lay = cdr.walk(bytes(data), sc.setpoint_spec())
+    at = lay.leaves[('points', 1, 'transforms', 0, 'translation', 'x')][0]
+    pos = max(q for q in range(at - 8, at) if struct.unpack_from('<I', data, q)[0] == 2)
+    data[pos:pos + 4] = struct.pack('<I', 2 ** 30)
+    ref = deserialize_message(bytes(data), MultiDOFJointTrajectory)
+    assert len(ref.points) == 2 and len(ref.points[1].transforms) == 0
+    assert ref.points[1].time_from_start.sec == 0
+    lay = cdr.walk(bytes(data), sc.setpoint_spec())
+    assert lay.counts[('points', 1, 'transforms')] == 0
+    assert lay.counts[('points', 1, 'velocities')] == 0
+    with pytest.raises(StateError) as info:
+        sc.SetpointCodec('base_link', 10).decode(bytes(data), H)
+    assert info.value.field == 'points[1].transforms' and info.value.value == 0
