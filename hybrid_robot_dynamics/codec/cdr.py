@@ -449,7 +449,7 @@ class RowEncoder:
     def packer(self, paths) -> list[tuple[int, struct.Struct, int, int]]:
         """How to write the leaves ``paths`` (in message order) into a copy of the template
         one message at a time: ``[(offset, Struct, first, stop)]``, one ``pack_into`` per run
-        of adjacent leaves taking ``values[first:stop]`` (see :func:`pack_into`)."""
+        of adjacent leaves taking ``values[first:stop]``."""
         runs: list = []
         at = -1
         for j, p in enumerate(paths):
@@ -460,13 +460,6 @@ class RowEncoder:
             runs[-1][3] = j + 1
             at = o + SIZES[k]
         return [(o, struct.Struct(fmt), a, b) for o, fmt, a, b in runs]
-
-
-def pack_into(buf: bytearray, runs, values) -> None:
-    """Write ``values`` (in the order of the packer's paths) with a :meth:`RowEncoder.packer`
-    plan."""
-    for o, st, a, b in runs:
-        st.pack_into(buf, o, *values[a:b])
 
 
 # -- batches --------------------------------------------------------------------------------

@@ -135,8 +135,7 @@ class OutputEncoder:
                             for f in ('position', 'velocity', 'effort')}
         self.torque_z = (('wrench', 'torque', 'z'),)
         (self._array_at, self._array_pack, _, _), = self.array_enc.packer(self.data_paths)
-        self._stamp_runs = self.state_enc.packer(self.stamp_paths)
-        (self._state_at, self._state_pack, _, _), = self._stamp_runs
+        (self._state_at, self._state_pack, _, _), = self.state_enc.packer(self.stamp_paths)
         self._state_runs = [r[:2] for r in self.state_enc.packer(
             self.state_paths['position'] + self.state_paths['velocity']
             + self.state_paths['effort'])]
