@@ -1,6 +1,25 @@
+import sys
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Distribution, find_packages, setup
+
+build_scripts = Distribution().get_command_class('build_scripts')
+
+
+class BuildScripts(build_scripts):
+    """setuptools writes a script's Python shebang as ``#!python`` for a wheel installer to
+    fix; ``setup.py install`` (colcon's ament_python build) leaves it so. Write the
+    interpreter that builds, as the console scripts get."""
+
+    def copy_scripts(self):
+        outfiles, updated = super().copy_scripts()
+        for path in outfiles:
+            with open(path, encoding='utf-8') as fh:
+                text = fh.read()
+            if text.startswith('#!python'):
+                with open(path, 'w', encoding='utf-8') as fh:
+                    fh.write('#!' + sys.executable + text[len('#!python'):])
+        return outfiles, updated
 
 package_name = 'hybrid_robot_dynamics'
 
@@ -14,6 +33,10 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
+    # The node executables are scripts, not console_scripts: their first line blocks SIGINT
+    # and SIGTERM before the heavy imports (hybrid_robot_dynamics.ros.runtime takes them).
+    scripts=['scripts/inverse_dynamics_node', 'scripts/setpoint_publisher'],
+    cmdclass={'build_scripts': BuildScripts},
     install_requires=['setuptools', 'numpy', 'pyyaml'],
     # Not tests_require: colcon test / setuptools reject it nowadays.
     extras_require={'test': ['pytest', 'hypothesis']},
@@ -26,8 +49,6 @@ setup(
         'console_scripts': [
             'hybrid_robot_dynamics = hybrid_robot_dynamics.cli:main',
             'simulate = hybrid_robot_dynamics.cli:simulate_main',
-            'inverse_dynamics_node = hybrid_robot_dynamics.ros.node:main',
-            'setpoint_publisher = hybrid_robot_dynamics.ros.setpoint_publisher:main',
             'bag_record = hybrid_robot_dynamics.bag.cli:record_main',
             'bag_play = hybrid_robot_dynamics.bag.cli:play_main',
             'bag_process = hybrid_robot_dynamics.bag.cli:process_main',

@@ -47,7 +47,8 @@ def echo_main(executor_kind: str) -> int:
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from hybrid_robot_dynamics.ros.node import OUTPUT_QOS, SETPOINT_QOS, make_executor, spin
+    from hybrid_robot_dynamics.ros.node import OUTPUT_QOS, SETPOINT_QOS
+    from hybrid_robot_dynamics.ros.runtime import make_executor, spin
 
     rclpy.init()
     node = rclpy.create_node('bench_echo')
@@ -166,7 +167,7 @@ def main() -> int:
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
 
-    from hybrid_robot_dynamics.ros.node import BackgroundSpin, DEFAULT_EXECUTOR, make_executor
+    from hybrid_robot_dynamics.ros.runtime import BackgroundSpin, DEFAULT_EXECUTOR, make_executor
 
     kind = opts.executor or DEFAULT_EXECUTOR
     prefix = None

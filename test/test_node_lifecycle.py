@@ -3,7 +3,10 @@ clean shutdown on SIGINT / SIGTERM, idle and under a 1 kHz stream, with no trace
 
 from __future__ import annotations
 
+import random
 import signal
+import subprocess
+import time
 
 import pytest
 from rcl_interfaces.msg import ParameterType
@@ -100,3 +103,38 @@ def test_bad_params_file_stops_with_one_line(tmp_path, body, words):
     assert len(fatal) == 1, out + err
     for w in words:
         assert w in fatal[0], f'{w!r} not in {fatal[0]!r}'
+
+
+def importing_numpy(pid: int) -> bool:
+    """Whether process ``pid`` has loaded numpy's extension: it is past the interpreter's own
+    start and importing its dependencies (before that moment no program can handle a
+    signal: the system's default action applies)."""
+    try:
+        with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as fh:
+            return '_multiarray_umath' in fh.read()
+    except OSError:
+        return False
+
+
+def test_signal_during_start_up_exits_cleanly():
+    """SIGINT / SIGTERM at seeded delays over the first 0.3 s of start-up (imports of numpy
+    and rclpy, rclpy.init, node construction, the first spins): every run exits 0 without a
+    traceback. A signal is not sent before the process has begun importing numpy."""
+    rng = random.Random(20260815)
+    runs = []
+    for i in range(24):
+        sig = (signal.SIGINT, signal.SIGTERM)[i % 2]
+        delay = rng.uniform(0.0, 0.3)
+        t0 = time.monotonic()
+        proc = rh.Process('inverse_dynamics_node')
+        rh.wait_until(lambda: importing_numpy(proc.proc.pid) or not proc.alive(), 10.0,
+                      'the node to begin importing numpy', poll=0.001)
+        sent = max(delay, time.monotonic() - t0)
+        time.sleep(max(0.0, t0 + delay - time.monotonic()))
+        proc.proc.send_signal(sig)
+        rc = proc.wait(rh.START_TIMEOUT_S)
+        out, err = proc.output()
+        runs.append((sig.name, round(sent, 3), rc))
+        assert rc == 0 and 'Traceback' not in out + err, \
+            f'{sig.name} after {sent:.3f} s: exit status {rc}\n{out}\n{err}\n' \
+            f'(runs so far: {runs})'

@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     from ..dynamics import PlatformState, inverse_dynamics
     from ..model import model_from_file
     from ..trajectories import scenario_state
-    from .node import BackgroundSpin
+    from .runtime import BackgroundSpin
 
     node_exe, params = _installed('inverse_dynamics_node')
     pub_exe, _ = _installed('setpoint_publisher')

@@ -44,20 +44,17 @@ Command line: ``inverse_dynamics_node [--executor events|single] --ros-args ...`
 
 from __future__ import annotations
 
-import argparse
 import gc
 import math
 import sys
-import threading
 import time
+from typing import NamedTuple
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -70,10 +67,22 @@ from ..errors import HybridRobotError
 from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
 from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
-from .conversions import (LimitError, OutputError, actuator_trajectory, check_batch,
-                          check_result, clamped_batch, clamped_result, fill_joint_state,
-                          fill_lock_torque, message_error, raw_setpoint_sample,
-                          setpoint_sample, setpoint_state)
+from . import runtime
+from .conversions import (
+    LimitError,
+    OutputError,
+    actuator_trajectory,
+    check_batch,
+    check_result,
+    clamped_batch,
+    clamped_result,
+    fill_joint_state,
+    fill_lock_torque,
+    message_error,
+    raw_setpoint_sample,
+    setpoint_sample,
+    setpoint_state,
+)
 from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
 
 NODE_NAME = 'inverse_dynamics'
@@ -96,7 +105,6 @@ LOG_THROTTLE_S = 1.0
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
-_LEVEL_NAME = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
@@ -127,7 +135,7 @@ class InverseDynamicsNode(Node):
         self._valid = 0
         self._rejected = 0
         self._last_rejected = False
-        self._last_error: HybridRobotError | None = None
+        self._last_error: Rejection | None = None
         self._last_valid_mono: float | None = None
         self._interval_s: float | None = None
         self._last_pose = None  # (G, q_base_upper) of the last valid setpoint
@@ -303,7 +311,9 @@ class InverseDynamicsNode(Node):
     def _reject(self, err: HybridRobotError) -> None:
         self._rejected += 1
         self._last_rejected = True
-        self._last_error = err
+        # only text: the exception's traceback (and its cause's) would keep the callback's
+        # frames alive, and with them the setpoint's bytes and message
+        self._last_error = Rejection.of(err)
         if isinstance(err, LimitError):
             self._violation = err.violation
             self._limit_checked = True
@@ -424,9 +434,9 @@ class InverseDynamicsNode(Node):
             ('setpoints accepted', str(self._valid)),
             ('rejection count', str(self._rejected)),
             ('last rejection field', e.field if e else ''),
-            ('last rejection value', _short(e.value) if e else ''),
+            ('last rejection value', e.value if e else ''),
             ('last rejection reason', e.reason if e else ''),
-            ('last rejection leg', (e.leg or '') if e else ''),
+            ('last rejection leg', e.leg if e else ''),
             ('J_lambda condition', f'{self._condition:.6g}'),
             ('J_lambda min singular value', f'{self._min_singular:.6g}'),
             ('limits.min_singular_value', f'{self._model.min_singular_value_limit:.6g}'),
@@ -505,115 +515,37 @@ class InverseDynamicsNode(Node):
         self._mark_diagnostics()
 
 
-def _short(value) -> str:
+class Rejection(NamedTuple):
+    """What diagnostics show of the last rejected setpoint: the message field, the value
+    (its ``repr``, at most 200 characters), the reason and the leg ('' if none). Text only, so
+    that nothing of the rejected message or of the exception stays alive."""
+
+    field: str
+    value: str
+    reason: str
+    leg: str
+
+    @classmethod
+    def of(cls, err: HybridRobotError) -> Rejection:
+        return cls(str(err.field)[:200], _short(err.value), str(err.reason)[:1000],
+                   str(err.leg or '')[:20])
+
+
+def _short(value, limit: int = 200) -> str:
+    """``repr(value)`` cut to ``limit`` characters; a long sequence is cut before its repr
+    is built (a rejected value may be a whole array)."""
+    if isinstance(value, (list, tuple)) and len(value) > limit:
+        value = type(value)(value[:limit])
     text = repr(value)
-    return text if len(text) <= 200 else text[:197] + '...'
-
-
-# ---------------------------------------------------------------------------------------------
-
-def make_executor(kind: str, context=None):
-    """``'events'``: rclpy.experimental.EventsExecutor; ``'single'``: SingleThreadedExecutor."""
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
-
-
-def spin(executor, context=None) -> None:
-    """Spin until shutdown. ``EventsExecutor.spin()`` does not return on a signal in this
-    rclpy, so both executors are driven by ``spin_once`` with a timeout."""
-    ok = (context or rclpy.get_default_context()).ok
-    while ok():
-        executor.spin_once(timeout_sec=0.1)
-
-
-class BackgroundSpin:
-    """Spin ``executor`` with ``spin_once`` in a daemon thread until :meth:`stop` (for tools
-    that listen while their main thread does other work: the demo, the bench)."""
-
-    def __init__(self, executor, period_s: float = 0.05):
-        self._executor = executor
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, args=(period_s,), daemon=True)
-        self._thread.start()
-
-    def _run(self, period_s: float) -> None:
-        while not self._stop.is_set():
-            self._executor.spin_once(timeout_sec=period_s)
-
-    def stop(self, timeout: float = 5.0) -> None:
-        self._stop.set()
-        self._thread.join(timeout=timeout)
-
-
-def init_or_explain(argv, name: str) -> bool:
-    """``rclpy.init``; if rcl refuses the arguments (e.g. a params file with a mixed
-    integer/double array, which rcl's YAML parser rejects), log one line and return False."""
-    try:
-        rclpy.init(args=argv)
-    except RuntimeError as err:  # rclpy's RCLError
-        text = str(err).splitlines()[0] if str(err) else repr(err)
-        hint = (' -- write every number of a double array with a decimal point, e.g. '
-                '[0.0, 0.0, -9.81]') if 'same type' in text else ''
-        rclpy.logging.get_logger(name).fatal(f'cannot start: {text}{hint}')
-        return False
-    return True
-
-
-DEFAULT_EXECUTOR = 'events'
-
-
-def parse_args(argv):
-    parser = argparse.ArgumentParser(prog='inverse_dynamics_node',
-                                     description='Inverse dynamics of the hybrid robot.')
-    parser.add_argument('--executor', choices=('events', 'single'), default=DEFAULT_EXECUTOR,
-                        help=f'rclpy executor (default {DEFAULT_EXECUTOR})')
-    return parser.parse_args(argv)
-
-
-def run(factory, name: str, executor_kind: str = DEFAULT_EXECUTOR) -> int:
-    """Create the executor, then the node (``factory()``), spin until shutdown, clean up.
-    Returns the exit status: 0 after SIGINT / SIGTERM (also during start-up), 1 if the node
-    refuses its parameters (one fatal log line, no traceback). Call after ``rclpy.init``."""
-    executor = node = None
-    status = 0
-    try:
-        executor = make_executor(executor_kind)  # first: a signal from here on is handled
-        node = factory()
-        executor.add_node(node)
-        # what exists now lives as long as the node: keep it out of the cyclic collector, so
-        # that a full collection does not walk it in the middle of a setpoint callback
-        gc.collect()
-        gc.freeze()
-        spin(executor)
-    except HybridRobotError as err:
-        rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
-        status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():
-            raise
-        # shut down by a signal while starting (rcl refuses to create entities then)
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    return text if len(text) <= limit else text[:limit - 3] + '...'
 
 
 def main(args=None) -> int:
-    argv = list(sys.argv if args is None else args)
-    if not init_or_explain(argv, NODE_NAME):
-        return 1
-    opts = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    # no automatic cyclic collection in the setpoint callbacks: the 1 Hz diagnostics timer
-    # collects instead (refcounting frees everything else at once, as always)
-    gc.disable()
-    return run(InverseDynamicsNode, NODE_NAME, opts.executor)
+    """``inverse_dynamics_node [--executor events|single] --ros-args ...``; the exit status.
+    No automatic cyclic collection in the setpoint callbacks: the 1 Hz diagnostics timer
+    collects instead (refcounting frees everything else at once, as always)."""
+    return runtime.main(InverseDynamicsNode, NODE_NAME, args, prog='inverse_dynamics_node',
+                        collect_in_node=True)
 
 
 if __name__ == '__main__':

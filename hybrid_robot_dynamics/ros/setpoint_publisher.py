@@ -29,9 +29,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -39,8 +37,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from ..errors import HybridRobotError
 from ..params import spec
 from ..trajectories import SCENARIOS, scenario_state, time_grid
+from . import runtime
 from .conversions import setpoint_message, state_points
-from .node import OUTPUT_QOS, init_or_explain, run
+from .node import OUTPUT_QOS
 from .parameters import declare_table
 
 NODE_NAME = 'setpoint_publisher'
@@ -127,15 +126,8 @@ class SetpointPublisher(Node):
 
 
 def main(args=None) -> int:
-    argv = list(sys.argv if args is None else args)
-    if not init_or_explain(argv, NODE_NAME):
-        return 1
-    try:
-        return run(SetpointPublisher, NODE_NAME, 'single')
-    except InvalidParameterTypeException as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 1
+    """``setpoint_publisher --ros-args ...``; the exit status."""
+    return runtime.main(SetpointPublisher, NODE_NAME, args, executor_kind='single')
 
 
 if __name__ == '__main__':
