@@ -167,7 +167,7 @@ def main() -> int:
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
 
-    from hybrid_robot_dynamics.ros.runtime import BackgroundSpin, DEFAULT_EXECUTOR, make_executor
+    from hybrid_robot_dynamics.ros.runtime import DEFAULT_EXECUTOR, BackgroundSpin, make_executor
 
     kind = opts.executor or DEFAULT_EXECUTOR
     prefix = None

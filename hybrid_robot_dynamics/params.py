@@ -139,8 +139,10 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('base_frame', STRING, 'base_link', '',
               'frame id setpoints must carry and outputs are expressed in', read_only=True),
     ParamSpec('input_timeout_s', DOUBLE, 0.1, 's',
-              'time without a valid setpoint after which the node times out', low=0.0,
-              low_open=True),
+              'time without a valid setpoint after which the node times out; the node '
+              'waits at least 10 input periods of the live stream (and at least 0.1 s '
+              'until the period is measured), so static forces never interleave with a '
+              'live stream', low=0.0, low_open=True),
     ParamSpec('on_timeout', STRING, 'stop', '',
               'what to do on timeout: "stop" (publish nothing) or "hold_static" (publish the '
               'static forces at the last valid pose)', choices=('stop', 'hold_static')),

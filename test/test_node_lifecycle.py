@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import random
 import signal
-import subprocess
 import time
 
 import pytest
@@ -127,7 +126,7 @@ def test_signal_during_start_up_exits_cleanly():
         delay = rng.uniform(0.0, 0.3)
         t0 = time.monotonic()
         proc = rh.Process('inverse_dynamics_node')
-        rh.wait_until(lambda: importing_numpy(proc.proc.pid) or not proc.alive(), 10.0,
+        rh.wait_until(lambda p=proc: importing_numpy(p.proc.pid) or not p.alive(), 10.0,
                       'the node to begin importing numpy', poll=0.001)
         sent = max(delay, time.monotonic() - t0)
         time.sleep(max(0.0, t0 + delay - time.monotonic()))
@@ -138,3 +137,33 @@ def test_signal_during_start_up_exits_cleanly():
         assert rc == 0 and 'Traceback' not in out + err, \
             f'{sig.name} after {sent:.3f} s: exit status {rc}\n{out}\n{err}\n' \
             f'(runs so far: {runs})'
+
+
+def fatal_line(proc) -> str:
+    rc = proc.wait(rh.START_TIMEOUT_S)
+    out, err = proc.output()
+    assert rc != 0, f'the node started (exit status {rc})\n{out}\n{err}'
+    assert 'Traceback' not in out + err, out + err
+    fatal = [line for line in (out + err).splitlines() if 'cannot start' in line]
+    assert len(fatal) == 1, out + err
+    return fatal[0]
+
+
+@pytest.mark.parametrize('how', ['params_file', 'dash_p'])
+def test_misspelled_parameter_is_refused(tmp_path, how):
+    if how == 'params_file':
+        path = write_params(tmp_path, '    inertia:\n      cylinder_mas: 2.0\n')
+        ros_args = ('--params-file', str(path))
+    else:
+        ros_args = ('-p', 'inertia.cylinder_mas:=2.0')
+    line = fatal_line(rh.Process('inverse_dynamics_node', ros_args=ros_args))
+    assert "'inertia.cylinder_mas'" in line or 'inertia.cylinder_mas:' in line, line
+    assert "did you mean 'inertia.cylinder_mass'" in line, line
+
+
+def test_rclpy_parameters_are_accepted(side, tmp_path):
+    path = write_params(tmp_path, '    use_sim_time: false\n'
+                                  '    start_type_description_service: true\n')
+    proc = rh.Process('inverse_dynamics_node', ros_args=('--params-file', str(path)))
+    wait_node(side, 'inverse_dynamics', proc)
+    rh.assert_clean_exit(proc, proc.stop())

@@ -15,11 +15,11 @@ import sys
 import tracemalloc
 
 import pytest
-import ros_helpers as rh
 from rclpy.serialization import serialize_message
-from ros_helpers import MODEL, SAMPLES
 
+import ros_helpers as rh
 from hybrid_robot_dynamics.ros import conversions as conv
+from ros_helpers import MODEL, SAMPLES
 
 N_POINTS = 10_000
 

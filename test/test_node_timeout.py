@@ -4,10 +4,12 @@ the 25 ms watchdog period."""
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import pytest
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics_one
@@ -55,10 +57,9 @@ def test_stop_publishes_nothing_and_warns(link):
 def test_hold_static_publishes_gravity_forces_at_last_pose(link):
     set_param(link, 'on_timeout', 'hold_static')
     k = 6
-    # a steady input at ~50 Hz sets the "last input rate"
-    for _ in range(15):
-        link.exchange(link.good(k))
-        time.sleep(0.02)  # input pacing
+    # a steady input at ~40 Hz sets the "last input rate" (the node may be holding already:
+    # it was timed out when on_timeout became hold_static)
+    burst(link, k)
     d0 = link.side.count('/diagnostics')
     n0 = link.side.count('actuator_forces')
     diag = wait_timed_out(link, d0)
@@ -90,3 +91,120 @@ def test_hold_static_publishes_gravity_forces_at_last_pose(link):
     link.flush()
     forces, _, _ = link.exchange(link.good(2))
     close(forces.data, inverse_dynamics_one(MODEL, *SAMPLES[2]).force, what='after hold')
+
+
+def burst(link, k, n=15, pause_s=0.02):
+    """``n`` accepted setpoints at about 1 / (pause_s + a round trip); the mean interval
+    between their sends."""
+    sent = []
+    for _ in range(n):
+        msg = link.good(k)
+        s0 = link.side.count('actuator_states')
+        sent.append(time.monotonic())
+        link.publish(msg)  # (not link.exchange: hold outputs may come in between)
+        link.side.wait_message('actuator_states',
+                               lambda m, st=msg.header.stamp: m.header.stamp == st, s0,
+                               rh.WAIT_S, 'the output of a setpoint of the burst')
+        time.sleep(pause_s)  # input pacing
+    return (sent[-1] - sent[0]) / (n - 1)
+
+
+def hold_period(link, n0, count=10):
+    msgs = link.side.wait_count('actuator_forces', n0 + count, 10.0, 'holding static forces')
+    times = [t for t, _ in link.side.inbox['actuator_forces'][n0:n0 + count]]
+    return (times[-1] - times[0]) / (count - 1), msgs
+
+
+def test_hold_rate_is_the_live_input_rate_after_a_gap(link):
+    """The hold rate is the input rate measured while the stream was live: a gap (here 4 s of
+    holding) between two bursts does not enter it."""
+    set_param(link, 'on_timeout', 'hold_static')
+    try:
+        k = 6
+        burst(link, k)
+        d0 = link.side.count('/diagnostics')
+        wait_timed_out(link, d0)
+        time.sleep(4.0)  # the gap (holding meanwhile)
+        link.flush()
+        interval = burst(link, k)
+        n0 = link.side.count('actuator_forces')
+        wait_timed_out(link, link.side.count('/diagnostics'))
+        period, _ = hold_period(link, n0)
+        # (2x: a loaded machine delays timer ticks; a gap in the average gives 4x and more)
+        assert 0.5 * interval < period < 2.0 * interval, \
+            f'hold period {period:.4f} s after a gap; the input interval was {interval:.4f} s'
+    finally:
+        set_param(link, 'on_timeout', 'stop')
+        time.sleep(0.1)  # let an in-flight hold output arrive
+        link.flush()
+
+
+RATE_HZ = 100.0
+PERIODS_PER_TIMEOUT = 10  # the node's rule: the timeout is at least 10 measured input periods
+
+
+def stream(link, msgs, rate_hz):
+    """Publish ``msgs`` at ``rate_hz`` on a deadline grid; the largest gap between two sends."""
+    t0 = time.monotonic()
+    sent = []
+    for i, msg in enumerate(msgs):
+        time.sleep(max(0.0, t0 + i / rate_hz - time.monotonic()))
+        sent.append(time.monotonic())
+        link.publish(msg)
+    return max(b - a for a, b in itertools.pairwise(sent))
+
+
+def test_timeout_below_the_input_period_never_interleaves(link):
+    """input_timeout_s 1e-6 under a 100 Hz stream with hold_static: every output while the
+    stream is live is a setpoint's (no static forces in between) and diagnostics stay OK.
+    An attempt in which the test's own sends stalled beyond the rule's bound is repeated."""
+    set_param(link, 'on_timeout', 'hold_static')
+    set_param(link, 'input_timeout_s', 1e-6)
+    # deep enough for the whole stream: the default depth 10 may drop outputs on a busy machine
+    sub = link.side.subscribe(JointState, 'actuator_states', qos=1000, key='states_deep')
+    try:
+        for attempt in range(3):
+            msgs = [link.good(k % len(SAMPLES)) for k in range(150)]
+            stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs}
+            # (no link.flush(): the default-depth subscriptions may have dropped some of a
+            # previous attempt's outputs; the deep one is what is checked)
+            s0 = link.side.count('states_deep')
+            d0 = link.side.count('/diagnostics')
+            gap = stream(link, msgs, RATE_HZ)
+            last = msgs[-1].header.stamp
+            link.side.wait_message('states_deep', lambda m, last=last: m.header.stamp == last,
+                                   s0, 10.0, 'the output of the last setpoint of the stream')
+            timed = link.side.inbox['states_deep'][s0:]
+            states = [m for _, m in timed]
+            if gap > 0.8 * PERIODS_PER_TIMEOUT / RATE_HZ:
+                continue  # the test's sends stalled: not a live stream by the rule
+            # from the first setpoint's output (the node was holding before) to the last's
+            first = msgs[0].header.stamp
+            begin = next(i for i, m in enumerate(states) if m.header.stamp == first)
+            end = next(i for i, m in enumerate(states) if m.header.stamp == last)
+            foreign = [m.header.stamp for m in states[begin:end + 1]
+                       if (m.header.stamp.sec, m.header.stamp.nanosec) not in stamps]
+            where = [i - begin for i in range(begin, end + 1)
+                     if (states[i].header.stamp.sec, states[i].header.stamp.nanosec)
+                     not in stamps]
+            log = [line for line in link.proc.output()[1].splitlines()[-5:]]
+            assert not foreign, f'{len(foreign)} outputs not of a setpoint (static forces) ' \
+                f'within the live stream, at {where}, e.g. stamped {foreign[0]}; ' \
+                f'largest send gap {gap:.4f} s; node log {log}'
+            assert end + 1 - begin == len(msgs), \
+                f'{end + 1 - begin} outputs for {len(msgs)} setpoints'
+            # diagnostics received while the stream's outputs were arriving
+            first_t, last_t = timed[begin][0], timed[end][0]
+            during = [m for t, m in link.side.inbox['/diagnostics'][d0:]
+                      if first_t + 0.05 < t < last_t]
+            assert during, 'no diagnostics during the 1.5 s stream'
+            bad = [(m.status[0].level, m.status[0].message) for m in during
+                   if m.status[0].level != b'\x00']
+            assert not bad, f'diagnostics not OK while the stream was live: {bad[:3]}'
+            return
+        pytest.fail('the test could not publish a steady 100 Hz stream in 3 attempts')
+    finally:
+        link.side.node.destroy_subscription(sub)
+        set_param(link, 'input_timeout_s', 0.1)
+        set_param(link, 'on_timeout', 'stop')
+        time.sleep(0.1)  # let an in-flight hold output arrive

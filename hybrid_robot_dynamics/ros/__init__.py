@@ -3,6 +3,7 @@
 * :mod:`.conversions` -- pure message <-> array conversions and setpoint validation (no node);
 * :mod:`.parameters` -- the library's declaration table as rclpy parameter descriptors;
 * :mod:`.node` -- the ``inverse_dynamics`` node (executable ``inverse_dynamics_node``);
+* :mod:`.runtime` -- executors, spin loops, start-up and signal handling for every executable;
 * :mod:`.setpoint_publisher` -- the paper's scenarios on ``setpoint``;
 * :mod:`.demo` -- ``make demo``: both executables as separate processes, CSV and plot.
 

@@ -30,14 +30,31 @@ gets no output at all -- not even for its valid points -- a throttled log line a
 diagnostic naming the message field and value. A computed output that is not six finite
 values is treated the same way. The node never judges a setpoint by the age of its stamp.
 
-Timeout: when no valid setpoint has arrived for ``input_timeout_s`` the level goes to WARN;
-``on_timeout: stop`` publishes nothing, ``hold_static`` publishes the static (gravity) forces
-at the last valid pose (and their tau_lock) at the last input rate until a valid setpoint
-arrives; the limits apply to them too (reject: nothing is held, ERROR).
+Timeout: when no valid setpoint has arrived for the effective timeout the level goes to
+WARN; ``on_timeout: stop`` publishes nothing, ``hold_static`` publishes the static (gravity)
+forces at the last valid pose (and their tau_lock), at the input rate measured while the
+stream was live, until a valid setpoint arrives; the limits apply to them too (reject:
+nothing is held, ERROR). The effective timeout is ``input_timeout_s``, but at least
+INPUT_PERIODS_PER_TIMEOUT (10) input periods of the live stream, and at least
+UNMEASURED_TIMEOUT_S (0.1 s) while the period is not measured yet (the stream's first
+setpoint, or the first after a timeout): static forces never interleave with a live stream,
+however small ``input_timeout_s`` is. The input period is an average over the intervals
+between valid setpoints, without the gaps (an interval across a timeout or longer than the
+effective timeout). Diagnostics report both timeouts and the period.
+
+Clocks: the watchdog, the hold timer and the diagnostics period run on the steady clock
+whatever the ROS clock is, so with ``use_sim_time`` a stopped ``/clock`` (a crashed
+simulator) still times out, holds and reports; output stamps (of held forces and of
+diagnostics) and the reported input age are on the ROS clock.
 
 Parameters: the library's declaration table (MODEL_PARAMETERS + NODE_PARAMETERS), declared
-once with descriptors (:mod:`.parameters`). A change validates the whole new model and swaps
-it in whole (one attribute assignment) or is refused with a reason naming parameter and value.
+once with descriptors (:mod:`.parameters`). An override (params file, ``-p``) that names no
+declared parameter -- neither the table's nor rclpy's own, such as ``use_sim_time`` -- stops
+the node at start with one line naming it and the closest declared name. A change validates
+the whole new model and swaps it in whole (one attribute assignment) or is refused with a
+reason naming parameter and value.
+
+Start-up, spinning and signals: :mod:`.runtime`.
 
 Command line: ``inverse_dynamics_node [--executor events|single] --ros-args ...``.
 """
@@ -55,6 +72,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -63,26 +81,16 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from ..dynamics import inverse_dynamics, inverse_dynamics_one
-from ..errors import HybridRobotError
+from ..errors import HybridRobotError, ParameterError
 from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
-from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
+from ..params import (MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce,
+                      unknown_reason)
 from . import runtime
-from .conversions import (
-    LimitError,
-    OutputError,
-    actuator_trajectory,
-    check_batch,
-    check_result,
-    clamped_batch,
-    clamped_result,
-    fill_joint_state,
-    fill_lock_torque,
-    message_error,
-    raw_setpoint_sample,
-    setpoint_sample,
-    setpoint_state,
-)
+from .conversions import (LimitError, OutputError, actuator_trajectory, check_batch,
+                          check_result, clamped_batch, clamped_result, fill_joint_state,
+                          fill_lock_torque, message_error, raw_setpoint_sample,
+                          setpoint_sample, setpoint_state)
 from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
 
 NODE_NAME = 'inverse_dynamics'
@@ -101,6 +109,10 @@ DIAGNOSTICS_PERIOD_S = 1.0
 DIAGNOSTICS_MIN_INTERVAL_S = 0.02
 """Extra diagnostics (level change, new rejection) are published at most this often."""
 LOG_THROTTLE_S = 1.0
+INPUT_PERIODS_PER_TIMEOUT = 10
+"""The effective timeout is at least this many measured input periods of the live stream."""
+UNMEASURED_TIMEOUT_S = 0.1
+"""... and at least this (s) while the stream's period is not measured yet."""
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -122,9 +134,7 @@ class InverseDynamicsNode(Node):
         self._timeout_s = coerce('input_timeout_s', values['input_timeout_s'])
         self._on_timeout = coerce('on_timeout', values['on_timeout'])
         self._on_violation = coerce('limits.on_violation', values['limits.on_violation'])
-        known = set(self._specs) | {'use_sim_time'}
-        for name in sorted(set(getattr(self, '_parameter_overrides', {})) - known):
-            self.get_logger().warning(f'unknown parameter {name!r} in the overrides: ignored')
+        _refuse_unknown(self)
         self._pending = None
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -137,7 +147,8 @@ class InverseDynamicsNode(Node):
         self._last_rejected = False
         self._last_error: Rejection | None = None
         self._last_valid_mono: float | None = None
-        self._interval_s: float | None = None
+        self._period_s: float | None = None  # input period of the live stream (see _accepted)
+        self._stretch = 0  # intervals measured since the stream (re)started
         self._last_pose = None  # (G, q_base_upper) of the last valid setpoint
         self._last_stamp = None
         self._mode = 'none yet'
@@ -150,6 +161,7 @@ class InverseDynamicsNode(Node):
         self._limit_checked = False
         self._clamped = 0
         self._timed_out = False
+        self._overdue = False  # the last watchdog tick saw the input overdue
         self._hold_timer = None
         self._hold_error: str | None = None
         self._published_level: int | None = None
@@ -174,7 +186,12 @@ class InverseDynamicsNode(Node):
         self._lock_msg = WrenchStamped()
         self._sub = self.create_subscription(MultiDOFJointTrajectory, 'setpoint',
                                              self._on_setpoint, SETPOINT_QOS, raw=True)
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer)
+        # the watchdog, the hold timer and the diagnostics period run on the steady clock
+        # whatever the ROS clock is: under use_sim_time a stopped /clock (a crashed
+        # simulator) must still time out; stamps and the input age stay on the ROS clock
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer,
+                                             clock=self._steady)
         self._watchdog = None
         self._start_watchdog()
         self.get_logger().info(
@@ -285,9 +302,7 @@ class InverseDynamicsNode(Node):
         now = time.monotonic()
         last = self._last_valid_mono
         if last is not None:
-            dt = now - last
-            iv = self._interval_s
-            self._interval_s = dt if iv is None else iv + 0.1 * (dt - iv)
+            self._measure_period(now - last)
         self._last_valid_mono = now
         self._valid += 1
         self._last_pose = (sample[0], sample[3])
@@ -323,19 +338,50 @@ class InverseDynamicsNode(Node):
 
     # -- timeout ------------------------------------------------------------------------------
 
+    def _measure_period(self, dt: float) -> None:
+        """Take the interval ``dt`` (s) since the last valid setpoint into the input period
+        of the live stream (an exponential average over the stretch since the stream last
+        (re)started). An interval across a timeout, or longer than the effective timeout, is
+        a gap: it starts a new stretch and is not a period. The period of the last stretch
+        that had one stays for the hold rate."""
+        if self._timed_out or dt > self._effective_timeout_s():
+            self._stretch = 0
+            return
+        iv = self._period_s
+        self._period_s = dt if self._stretch == 0 or iv is None else iv + 0.1 * (dt - iv)
+        self._stretch += 1
+
+    def _effective_timeout_s(self) -> float:
+        """The time without a valid setpoint after which the node times out:
+        ``input_timeout_s``, but at least INPUT_PERIODS_PER_TIMEOUT measured input periods of
+        the live stream, and at least UNMEASURED_TIMEOUT_S while the stream's period is not
+        measured yet (its first setpoint; the first after a timeout). So static forces
+        never interleave with a live stream, however small ``input_timeout_s`` is."""
+        if self._stretch == 0 or self._period_s is None:
+            return max(self._timeout_s, UNMEASURED_TIMEOUT_S)
+        return max(self._timeout_s, INPUT_PERIODS_PER_TIMEOUT * self._period_s)
+
     def _start_watchdog(self) -> None:
         if self._watchdog is not None:
             self.destroy_timer(self._watchdog)
         period = min(max(self._timeout_s / 4.0, 0.001), 0.25)
-        self._watchdog = self.create_timer(period, self._on_watchdog)
+        self._watchdog = self.create_timer(period, self._on_watchdog, clock=self._steady)
 
     def _on_watchdog(self) -> None:
         now = time.monotonic()
         last = self._last_valid_mono
-        if not self._timed_out and last is not None and now - last > self._timeout_s:
+        overdue = not self._timed_out and last is not None and \
+            now - last > self._effective_timeout_s()
+        # a timeout needs two watchdog ticks in a row that see it: setpoints that arrived
+        # while the process was not scheduled are taken between them, not after the timeout
+        self._overdue, confirmed = overdue, overdue and self._overdue
+        if confirmed:
+            timeout = self._effective_timeout_s()
+            self._overdue = False
             self._timed_out = True
+            self._stretch = 0
             self.get_logger().warning(
-                f'no valid setpoint for {self._timeout_s:g} s: '
+                f'no valid setpoint for {timeout:g} s: '
                 + ('publishing the static forces at the last valid pose'
                    if self._on_timeout == 'hold_static' else 'publishing nothing'))
             if self._on_timeout == 'hold_static':
@@ -347,9 +393,9 @@ class InverseDynamicsNode(Node):
     def _start_hold(self) -> None:
         if self._hold_timer is not None or self._last_pose is None:
             return
-        period = self._interval_s if self._interval_s else self._timeout_s
+        period = self._period_s if self._period_s else self._effective_timeout_s()
         period = min(max(period, 0.001), 1.0)
-        self._hold_timer = self.create_timer(period, self._on_hold)
+        self._hold_timer = self.create_timer(period, self._on_hold, clock=self._steady)
         self._on_hold()
 
     def _stop_hold(self) -> None:
@@ -396,12 +442,13 @@ class InverseDynamicsNode(Node):
         if self._last_valid_mono is None:
             return WARN, 'no valid setpoint received yet: publishing nothing'
         if self._timed_out:
+            timeout = self._effective_timeout_s()
             if self._on_timeout == 'hold_static':
                 if self._hold_error is not None:
                     return ERROR, f'input timeout; cannot hold static: {self._hold_error}'
-                return WARN, (f'input timeout (no valid setpoint for {self._timeout_s:g} s): '
+                return WARN, (f'input timeout (no valid setpoint for {timeout:g} s): '
                               'holding the static forces at the last valid pose')
-            return WARN, (f'input timeout (no valid setpoint for {self._timeout_s:g} s): '
+            return WARN, (f'input timeout (no valid setpoint for {timeout:g} s): '
                           'publishing nothing')
         if self._violation is not None:
             return WARN, f'forces clamped to the limits: {self._violation.describe()}'
@@ -449,6 +496,8 @@ class InverseDynamicsNode(Node):
             ('timed out', str(self._timed_out).lower()),
             ('on_timeout', self._on_timeout),
             ('input_timeout_s', f'{self._timeout_s:g}'),
+            ('effective input timeout (s)', f'{self._effective_timeout_s():.6g}'),
+            ('live input period (s)', f'{self._period_s if self._period_s else math.nan:.6g}'),
             ('inertia.reference', self._model.parameters['inertia.reference']),
         ]
         status = DiagnosticStatus(level=level, name=f'{self.get_name()}: inverse dynamics',
@@ -513,6 +562,20 @@ class InverseDynamicsNode(Node):
                 else:
                     self._stop_hold()
         self._mark_diagnostics()
+
+
+def _refuse_unknown(node: Node) -> None:
+    """Raise :class:`ParameterError` for the first override (params file or ``-p``) that
+    names no declared parameter -- neither the table's nor rclpy's own (``use_sim_time``,
+    ``start_type_description_service``): a misspelled name must not leave the default in
+    force unnoticed. The reason gives the closest declared name."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    unknown = sorted(n for n in overrides if not node.has_parameter(n))
+    if unknown:
+        name = unknown[0]
+        known = [p.name for p in MODEL_PARAMETERS + NODE_PARAMETERS] + ['use_sim_time']
+        more = f' (and {len(unknown) - 1} more unknown)' if len(unknown) > 1 else ''
+        raise ParameterError(name[:200], None, unknown_reason(name, known) + more)
 
 
 class Rejection(NamedTuple):
