@@ -115,17 +115,19 @@ def importing_numpy(pid: int) -> bool:
         return False
 
 
-def test_signal_during_start_up_exits_cleanly():
+@pytest.mark.parametrize('exe, starts', [('inverse_dynamics_node', 24),
+                                         ('setpoint_publisher', 8)])
+def test_signal_during_start_up_exits_cleanly(exe, starts):
     """SIGINT / SIGTERM at seeded delays over the first 0.3 s of start-up (imports of numpy
     and rclpy, rclpy.init, node construction, the first spins): every run exits 0 without a
     traceback. A signal is not sent before the process has begun importing numpy."""
     rng = random.Random(20260815)
     runs = []
-    for i in range(24):
+    for i in range(starts):
         sig = (signal.SIGINT, signal.SIGTERM)[i % 2]
         delay = rng.uniform(0.0, 0.3)
         t0 = time.monotonic()
-        proc = rh.Process('inverse_dynamics_node')
+        proc = rh.Process(exe)
         rh.wait_until(lambda p=proc: importing_numpy(p.proc.pid) or not p.alive(), 10.0,
                       'the node to begin importing numpy', poll=0.001)
         sent = max(delay, time.monotonic() - t0)
