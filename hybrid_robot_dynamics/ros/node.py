@@ -162,6 +162,7 @@ class InverseDynamicsNode(Node):
         self._clamped = 0
         self._timed_out = False
         self._overdue = False  # the last watchdog tick saw the input overdue
+        self._fired_timeout_s = math.nan  # the effective timeout of the last timeout
         self._hold_timer = None
         self._hold_error: str | None = None
         self._published_level: int | None = None
@@ -377,6 +378,7 @@ class InverseDynamicsNode(Node):
         self._overdue, confirmed = overdue, overdue and self._overdue
         if confirmed:
             timeout = self._effective_timeout_s()
+            self._fired_timeout_s = timeout
             self._overdue = False
             self._timed_out = True
             self._stretch = 0
@@ -442,7 +444,7 @@ class InverseDynamicsNode(Node):
         if self._last_valid_mono is None:
             return WARN, 'no valid setpoint received yet: publishing nothing'
         if self._timed_out:
-            timeout = self._effective_timeout_s()
+            timeout = self._fired_timeout_s
             if self._on_timeout == 'hold_static':
                 if self._hold_error is not None:
                     return ERROR, f'input timeout; cannot hold static: {self._hold_error}'
