@@ -81,17 +81,17 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from ..dynamics import inverse_dynamics, inverse_dynamics_one
-from ..errors import HybridRobotError, ParameterError
+from ..errors import HybridRobotError
 from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
-from ..params import (MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce,
-                      unknown_reason)
+from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
 from . import runtime
 from .conversions import (LimitError, OutputError, actuator_trajectory, check_batch,
                           check_result, clamped_batch, clamped_result, fill_joint_state,
                           fill_lock_torque, message_error, raw_setpoint_sample,
                           setpoint_sample, setpoint_state)
-from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
+from .parameters import (declare_table, describe_type, integers_to_doubles,
+                         refuse_unknown_overrides, ros_type)
 
 NODE_NAME = 'inverse_dynamics'
 
@@ -134,7 +134,7 @@ class InverseDynamicsNode(Node):
         self._timeout_s = coerce('input_timeout_s', values['input_timeout_s'])
         self._on_timeout = coerce('on_timeout', values['on_timeout'])
         self._on_violation = coerce('limits.on_violation', values['limits.on_violation'])
-        _refuse_unknown(self)
+        refuse_unknown_overrides(self, self._specs)
         self._pending = None
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -564,20 +564,6 @@ class InverseDynamicsNode(Node):
                 else:
                     self._stop_hold()
         self._mark_diagnostics()
-
-
-def _refuse_unknown(node: Node) -> None:
-    """Raise :class:`ParameterError` for the first override (params file or ``-p``) that
-    names no declared parameter -- neither the table's nor rclpy's own (``use_sim_time``,
-    ``start_type_description_service``): a misspelled name must not leave the default in
-    force unnoticed. The reason gives the closest declared name."""
-    overrides = getattr(node, '_parameter_overrides', {})
-    unknown = sorted(n for n in overrides if not node.has_parameter(n))
-    if unknown:
-        name = unknown[0]
-        known = [p.name for p in MODEL_PARAMETERS + NODE_PARAMETERS] + ['use_sim_time']
-        more = f' (and {len(unknown) - 1} more unknown)' if len(unknown) > 1 else ''
-        raise ParameterError(name[:200], None, unknown_reason(name, known) + more)
 
 
 class Rejection(NamedTuple):

@@ -7,7 +7,10 @@
   wrong-typed override into one :class:`ParameterError` naming the parameter;
 * :func:`integers_to_doubles` -- the pre-set parameters callback's conversion (``ros2 param set
   /inverse_dynamics inertia.cylinder_mass 2`` is taken as 2.0); bools and strings are left
-  alone so the parameter's static type refuses them.
+  alone so the parameter's static type refuses them;
+* :func:`refuse_unknown_overrides` -- a params-file or ``-p`` name the node does not declare
+  is an error naming it and the closest declared name (a misspelling must not leave the
+  default in force unnoticed).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.parameter import Parameter
 
 from ..errors import ParameterError
-from ..params import DOUBLE, DOUBLE_ARRAY, STRING, ParamSpec
+from ..params import DOUBLE, DOUBLE_ARRAY, STRING, ParamSpec, unknown_reason
 
 _ROS_TYPE = {
     DOUBLE: Parameter.Type.DOUBLE,
@@ -130,3 +133,18 @@ def declare_table(node, table: Iterable[ParamSpec]) -> dict[str, Any]:
                                  f'must be {spec.range_text()} ({err})') from None
         values[spec.name] = p.value
     return values
+
+
+def refuse_unknown_overrides(node, known: Iterable[str]) -> None:
+    """Raise :class:`ParameterError` for the first override of ``node`` (params file or
+    ``-p``) that names no parameter declared on it -- neither one of ``known`` (call after
+    declaring them) nor one of rclpy's own (``use_sim_time``,
+    ``start_type_description_service``). The reason gives the closest of ``known`` and
+    ``use_sim_time``."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    unknown = sorted(n for n in overrides if not node.has_parameter(n))
+    if unknown:
+        name = unknown[0]
+        more = f' (and {len(unknown) - 1} more unknown)' if len(unknown) > 1 else ''
+        raise ParameterError(name[:200], None,
+                             unknown_reason(name, [*known, 'use_sim_time']) + more)
