@@ -48,8 +48,8 @@ def echo_main(executor_kind: str) -> int:
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from hybrid_robot_dynamics import interface
-    from hybrid_robot_dynamics.ros.node import make_executor, spin
     from hybrid_robot_dynamics.ros.qos import profile
+    from hybrid_robot_dynamics.ros.runtime import make_executor, spin
 
     OUTPUT_QOS, SETPOINT_QOS = profile(interface.OUTPUT_QOS), profile(interface.SETPOINT_QOS)
 
@@ -177,7 +177,7 @@ def main() -> int:
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
 
-    from hybrid_robot_dynamics.ros.node import BackgroundSpin, DEFAULT_EXECUTOR, make_executor
+    from hybrid_robot_dynamics.ros.runtime import DEFAULT_EXECUTOR, BackgroundSpin, make_executor
 
     kind = opts.executor or DEFAULT_EXECUTOR
     prefix = None

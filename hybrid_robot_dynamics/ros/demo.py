@@ -77,8 +77,8 @@ def main(argv=None) -> int:
     from ..dynamics import PlatformState, inverse_dynamics
     from ..model import model_from_file
     from ..trajectories import scenario_state
-    from .node import BackgroundSpin
     from .qos import endpoint
+    from .runtime import BackgroundSpin
 
     node_exe, params = _installed('inverse_dynamics_node')
     pub_exe, _ = _installed('setpoint_publisher')

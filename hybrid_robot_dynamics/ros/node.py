@@ -31,32 +31,47 @@ gets no output at all -- not even for its valid points -- a throttled log line a
 diagnostic naming the message field and value. A computed output that is not six finite
 values is treated the same way. The node never judges a setpoint by the age of its stamp.
 
-Timeout: when no valid setpoint has arrived for ``input_timeout_s`` the level goes to WARN;
-``on_timeout: stop`` publishes nothing, ``hold_static`` publishes the static (gravity) forces
-at the last valid pose (and their tau_lock) at the last input rate until a valid setpoint
-arrives; the limits apply to them too (reject: nothing is held, ERROR).
+Timeout: when no valid setpoint has arrived for the effective timeout the level goes to
+WARN; ``on_timeout: stop`` publishes nothing, ``hold_static`` publishes the static (gravity)
+forces at the last valid pose (and their tau_lock), at the input rate measured while the
+stream was live, until a valid setpoint arrives; the limits apply to them too (reject:
+nothing is held, ERROR). The effective timeout is ``input_timeout_s``, but at least
+INPUT_PERIODS_PER_TIMEOUT (10) input periods of the live stream, and at least
+UNMEASURED_TIMEOUT_S (0.1 s) while the period is not measured yet (the stream's first
+setpoint, or the first after a timeout): static forces never interleave with a live stream,
+however small ``input_timeout_s`` is. The input period is an average over the intervals
+between valid setpoints, without the gaps (an interval across a timeout or longer than the
+effective timeout). Diagnostics report both timeouts and the period.
+
+Clocks: the watchdog, the hold timer and the diagnostics period run on the steady clock
+whatever the ROS clock is, so with ``use_sim_time`` a stopped ``/clock`` (a crashed
+simulator) still times out, holds and reports; output stamps (of held forces and of
+diagnostics) and the reported input age are on the ROS clock.
 
 Parameters: the library's declaration table (MODEL_PARAMETERS + NODE_PARAMETERS), declared
-once with descriptors (:mod:`.parameters`). A change validates the whole new model and swaps
-it in whole (one attribute assignment) or is refused with a reason naming parameter and value.
+once with descriptors (:mod:`.parameters`). An override (params file, ``-p``) that names no
+declared parameter -- neither the table's nor rclpy's own, such as ``use_sim_time`` -- stops
+the node at start with one line naming it and the closest declared name. A change validates
+the whole new model and swaps it in whole (one attribute assignment) or is refused with a
+reason naming parameter and value.
+
+Start-up, spinning and signals: :mod:`.runtime`.
 
 Command line: ``inverse_dynamics_node [--executor events|single] --ros-args ...``.
 """
 
 from __future__ import annotations
 
-import argparse
 import gc
 import math
 import sys
-import threading
 import time
+from typing import NamedTuple
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .. import interface
@@ -68,7 +83,9 @@ from ..errors import HybridRobotError
 from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
 from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
-from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
+from . import runtime
+from .parameters import (declare_table, describe_type, integers_to_doubles,
+                         refuse_unknown_overrides, ros_type)
 from .qos import endpoint
 
 NODE_NAME = 'inverse_dynamics'
@@ -77,11 +94,14 @@ DIAGNOSTICS_PERIOD_S = 1.0
 DIAGNOSTICS_MIN_INTERVAL_S = 0.02
 """Extra diagnostics (level change, new rejection) are published at most this often."""
 LOG_THROTTLE_S = 1.0
+INPUT_PERIODS_PER_TIMEOUT = 10
+"""The effective timeout is at least this many measured input periods of the live stream."""
+UNMEASURED_TIMEOUT_S = 0.1
+"""... and at least this (s) while the stream's period is not measured yet."""
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
-_LEVEL_NAME = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
@@ -99,9 +119,7 @@ class InverseDynamicsNode(Node):
         self._timeout_s = coerce('input_timeout_s', values['input_timeout_s'])
         self._on_timeout = coerce('on_timeout', values['on_timeout'])
         self._on_violation = coerce('limits.on_violation', values['limits.on_violation'])
-        known = set(self._specs) | {'use_sim_time'}
-        for name in sorted(set(getattr(self, '_parameter_overrides', {})) - known):
-            self.get_logger().warning(f'unknown parameter {name!r} in the overrides: ignored')
+        refuse_unknown_overrides(self, self._specs)
         self._pending = None
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -112,9 +130,10 @@ class InverseDynamicsNode(Node):
         self._valid = 0
         self._rejected = 0
         self._last_rejected = False
-        self._last_error: HybridRobotError | None = None
+        self._last_error: Rejection | None = None
         self._last_valid_mono: float | None = None
-        self._interval_s: float | None = None
+        self._period_s: float | None = None  # input period of the live stream (see _accepted)
+        self._stretch = 0  # intervals measured since the stream (re)started
         self._last_pose = None  # (G, q_base_upper) of the last valid setpoint
         self._last_stamp = None
         self._mode = 'none yet'
@@ -127,6 +146,8 @@ class InverseDynamicsNode(Node):
         self._limit_checked = False
         self._clamped = 0
         self._timed_out = False
+        self._overdue = False  # the last watchdog tick saw the input overdue
+        self._fired_timeout_s = math.nan  # the effective timeout of the last timeout
         self._hold_timer = None
         self._hold_error: str | None = None
         self._published_level: int | None = None
@@ -148,7 +169,12 @@ class InverseDynamicsNode(Node):
         self._pub_diag = self.create_publisher(*endpoint(interface.DIAGNOSTICS))
         cls, name, qos = endpoint(interface.SETPOINT)
         self._sub = self.create_subscription(cls, name, self._on_setpoint, qos, raw=True)
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer)
+        # the watchdog, the hold timer and the diagnostics period run on the steady clock
+        # whatever the ROS clock is: under use_sim_time a stopped /clock (a crashed
+        # simulator) must still time out; stamps and the input age stay on the ROS clock
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer,
+                                             clock=self._steady)
         self._watchdog = None
         self._start_watchdog()
         self.get_logger().info(
@@ -177,7 +203,7 @@ class InverseDynamicsNode(Node):
             check_result(res)
             res, violation = self._within_limits(model, res)
         except HybridRobotError as err:
-            self._reject(_detached(err))
+            self._reject(err)
             return
         except Exception as err:  # noqa: BLE001 - never die in a callback
             self._reject(OutputError('setpoint', None, f'internal error: {err!r}'))
@@ -245,9 +271,7 @@ class InverseDynamicsNode(Node):
         now = time.monotonic()
         last = self._last_valid_mono
         if last is not None:
-            dt = now - last
-            iv = self._interval_s
-            self._interval_s = dt if iv is None else iv + 0.1 * (dt - iv)
+            self._measure_period(now - last)
         self._last_valid_mono = now
         self._valid += 1
         self._last_pose = (sample[0], sample[3])
@@ -271,7 +295,9 @@ class InverseDynamicsNode(Node):
     def _reject(self, err: HybridRobotError) -> None:
         self._rejected += 1
         self._last_rejected = True
-        self._last_error = err
+        # only text: the exception's traceback (and its cause's) would keep the callback's
+        # frames alive, and with them the setpoint's bytes and message
+        self._last_error = Rejection.of(err)
         if isinstance(err, LimitError):
             self._violation = err.violation
             self._limit_checked = True
@@ -281,19 +307,51 @@ class InverseDynamicsNode(Node):
 
     # -- timeout ------------------------------------------------------------------------------
 
+    def _measure_period(self, dt: float) -> None:
+        """Take the interval ``dt`` (s) since the last valid setpoint into the input period
+        of the live stream (an exponential average over the stretch since the stream last
+        (re)started). An interval across a timeout, or longer than the effective timeout, is
+        a gap: it starts a new stretch and is not a period. The period of the last stretch
+        that had one stays for the hold rate."""
+        if self._timed_out or dt > self._effective_timeout_s():
+            self._stretch = 0
+            return
+        iv = self._period_s
+        self._period_s = dt if self._stretch == 0 or iv is None else iv + 0.1 * (dt - iv)
+        self._stretch += 1
+
+    def _effective_timeout_s(self) -> float:
+        """The time without a valid setpoint after which the node times out:
+        ``input_timeout_s``, but at least INPUT_PERIODS_PER_TIMEOUT measured input periods of
+        the live stream, and at least UNMEASURED_TIMEOUT_S while the stream's period is not
+        measured yet (its first setpoint; the first after a timeout). So static forces
+        never interleave with a live stream, however small ``input_timeout_s`` is."""
+        if self._stretch == 0 or self._period_s is None:
+            return max(self._timeout_s, UNMEASURED_TIMEOUT_S)
+        return max(self._timeout_s, INPUT_PERIODS_PER_TIMEOUT * self._period_s)
+
     def _start_watchdog(self) -> None:
         if self._watchdog is not None:
             self.destroy_timer(self._watchdog)
         period = min(max(self._timeout_s / 4.0, 0.001), 0.25)
-        self._watchdog = self.create_timer(period, self._on_watchdog)
+        self._watchdog = self.create_timer(period, self._on_watchdog, clock=self._steady)
 
     def _on_watchdog(self) -> None:
         now = time.monotonic()
         last = self._last_valid_mono
-        if not self._timed_out and last is not None and now - last > self._timeout_s:
+        overdue = not self._timed_out and last is not None and \
+            now - last > self._effective_timeout_s()
+        # a timeout needs two watchdog ticks in a row that see it: setpoints that arrived
+        # while the process was not scheduled are taken between them, not after the timeout
+        self._overdue, confirmed = overdue, overdue and self._overdue
+        if confirmed:
+            timeout = self._effective_timeout_s()
+            self._fired_timeout_s = timeout
+            self._overdue = False
             self._timed_out = True
+            self._stretch = 0
             self.get_logger().warning(
-                f'no valid setpoint for {self._timeout_s:g} s: '
+                f'no valid setpoint for {timeout:g} s: '
                 + ('publishing the static forces at the last valid pose'
                    if self._on_timeout == 'hold_static' else 'publishing nothing'))
             if self._on_timeout == 'hold_static':
@@ -305,9 +363,9 @@ class InverseDynamicsNode(Node):
     def _start_hold(self) -> None:
         if self._hold_timer is not None or self._last_pose is None:
             return
-        period = self._interval_s if self._interval_s else self._timeout_s
+        period = self._period_s if self._period_s else self._effective_timeout_s()
         period = min(max(period, 0.001), 1.0)
-        self._hold_timer = self.create_timer(period, self._on_hold)
+        self._hold_timer = self.create_timer(period, self._on_hold, clock=self._steady)
         self._on_hold()
 
     def _stop_hold(self) -> None:
@@ -354,12 +412,13 @@ class InverseDynamicsNode(Node):
         if self._last_valid_mono is None:
             return WARN, 'no valid setpoint received yet: publishing nothing'
         if self._timed_out:
+            timeout = self._fired_timeout_s
             if self._on_timeout == 'hold_static':
                 if self._hold_error is not None:
                     return ERROR, f'input timeout; cannot hold static: {self._hold_error}'
-                return WARN, (f'input timeout (no valid setpoint for {self._timeout_s:g} s): '
+                return WARN, (f'input timeout (no valid setpoint for {timeout:g} s): '
                               'holding the static forces at the last valid pose')
-            return WARN, (f'input timeout (no valid setpoint for {self._timeout_s:g} s): '
+            return WARN, (f'input timeout (no valid setpoint for {timeout:g} s): '
                           'publishing nothing')
         if self._violation is not None:
             return WARN, f'forces clamped to the limits: {self._violation.describe()}'
@@ -392,9 +451,9 @@ class InverseDynamicsNode(Node):
             ('setpoints accepted', str(self._valid)),
             ('rejection count', str(self._rejected)),
             ('last rejection field', e.field if e else ''),
-            ('last rejection value', _short(e.value) if e else ''),
+            ('last rejection value', e.value if e else ''),
             ('last rejection reason', e.reason if e else ''),
-            ('last rejection leg', (e.leg or '') if e else ''),
+            ('last rejection leg', e.leg if e else ''),
             ('J_lambda condition', f'{self._condition:.6g}'),
             ('J_lambda min singular value', f'{self._min_singular:.6g}'),
             ('limits.min_singular_value', f'{self._model.min_singular_value_limit:.6g}'),
@@ -407,6 +466,8 @@ class InverseDynamicsNode(Node):
             ('timed out', str(self._timed_out).lower()),
             ('on_timeout', self._on_timeout),
             ('input_timeout_s', f'{self._timeout_s:g}'),
+            ('effective input timeout (s)', f'{self._effective_timeout_s():.6g}'),
+            ('live input period (s)', f'{self._period_s if self._period_s else math.nan:.6g}'),
             ('inertia.reference', self._model.parameters['inertia.reference']),
         ]
         status = DiagnosticStatus(level=level, name=f'{self.get_name()}: inverse dynamics',
@@ -475,124 +536,37 @@ class InverseDynamicsNode(Node):
         self._mark_diagnostics()
 
 
-def _detached(err: BaseException) -> BaseException:
-    """``err`` without its traceback and chained errors: a stored error keeps no frame, so
-    no message bytes, alive."""
-    err.__traceback__ = None
-    err.__context__ = None
-    err.__cause__ = None
-    return err
+class Rejection(NamedTuple):
+    """What diagnostics show of the last rejected setpoint: the message field, the value
+    (its ``repr``, at most 200 characters), the reason and the leg ('' if none). Text only, so
+    that nothing of the rejected message or of the exception stays alive."""
+
+    field: str
+    value: str
+    reason: str
+    leg: str
+
+    @classmethod
+    def of(cls, err: HybridRobotError) -> Rejection:
+        return cls(str(err.field)[:200], _short(err.value), str(err.reason)[:1000],
+                   str(err.leg or '')[:20])
 
 
-def _short(value) -> str:
+def _short(value, limit: int = 200) -> str:
+    """``repr(value)`` cut to ``limit`` characters; a long sequence is cut before its repr
+    is built (a rejected value may be a whole array)."""
+    if isinstance(value, (list, tuple)) and len(value) > limit:
+        value = type(value)(value[:limit])
     text = repr(value)
-    return text if len(text) <= 200 else text[:197] + '...'
-
-
-# ---------------------------------------------------------------------------------------------
-
-def make_executor(kind: str, context=None):
-    """``'events'``: rclpy.experimental.EventsExecutor; ``'single'``: SingleThreadedExecutor."""
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
-
-
-def spin(executor, context=None) -> None:
-    """Spin until shutdown. ``EventsExecutor.spin()`` does not return on a signal in this
-    rclpy, so both executors are driven by ``spin_once`` with a timeout."""
-    ok = (context or rclpy.get_default_context()).ok
-    while ok():
-        executor.spin_once(timeout_sec=0.1)
-
-
-class BackgroundSpin:
-    """Spin ``executor`` with ``spin_once`` in a daemon thread until :meth:`stop` (for tools
-    that listen while their main thread does other work: the demo, the bench)."""
-
-    def __init__(self, executor, period_s: float = 0.05):
-        self._executor = executor
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, args=(period_s,), daemon=True)
-        self._thread.start()
-
-    def _run(self, period_s: float) -> None:
-        while not self._stop.is_set():
-            self._executor.spin_once(timeout_sec=period_s)
-
-    def stop(self, timeout: float = 5.0) -> None:
-        self._stop.set()
-        self._thread.join(timeout=timeout)
-
-
-def init_or_explain(argv, name: str) -> bool:
-    """``rclpy.init``; if rcl refuses the arguments (e.g. a params file with a mixed
-    integer/double array, which rcl's YAML parser rejects), log one line and return False."""
-    try:
-        rclpy.init(args=argv)
-    except RuntimeError as err:  # rclpy's RCLError
-        text = str(err).splitlines()[0] if str(err) else repr(err)
-        hint = (' -- write every number of a double array with a decimal point, e.g. '
-                '[0.0, 0.0, -9.81]') if 'same type' in text else ''
-        rclpy.logging.get_logger(name).fatal(f'cannot start: {text}{hint}')
-        return False
-    return True
-
-
-DEFAULT_EXECUTOR = 'events'
-
-
-def parse_args(argv):
-    parser = argparse.ArgumentParser(prog='inverse_dynamics_node',
-                                     description='Inverse dynamics of the hybrid robot.')
-    parser.add_argument('--executor', choices=('events', 'single'), default=DEFAULT_EXECUTOR,
-                        help=f'rclpy executor (default {DEFAULT_EXECUTOR})')
-    return parser.parse_args(argv)
-
-
-def run(factory, name: str, executor_kind: str = DEFAULT_EXECUTOR) -> int:
-    """Create the executor, then the node (``factory()``), spin until shutdown, clean up.
-    Returns the exit status: 0 after SIGINT / SIGTERM (also during start-up), 1 if the node
-    refuses its parameters (one fatal log line, no traceback). Call after ``rclpy.init``."""
-    executor = node = None
-    status = 0
-    try:
-        executor = make_executor(executor_kind)  # first: a signal from here on is handled
-        node = factory()
-        executor.add_node(node)
-        # what exists now lives as long as the node: keep it out of the cyclic collector, so
-        # that a full collection does not walk it in the middle of a setpoint callback
-        gc.collect()
-        gc.freeze()
-        spin(executor)
-    except HybridRobotError as err:
-        rclpy.logging.get_logger(name).fatal(f'cannot start: {err}')
-        status = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():
-            raise
-        # shut down by a signal while starting (rcl refuses to create entities then)
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    return text if len(text) <= limit else text[:limit - 3] + '...'
 
 
 def main(args=None) -> int:
-    argv = list(sys.argv if args is None else args)
-    if not init_or_explain(argv, NODE_NAME):
-        return 1
-    opts = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    # no automatic cyclic collection in the setpoint callbacks: the 1 Hz diagnostics timer
-    # collects instead (refcounting frees everything else at once, as always)
-    gc.disable()
-    return run(InverseDynamicsNode, NODE_NAME, opts.executor)
+    """``inverse_dynamics_node [--executor events|single] --ros-args ...``; the exit status.
+    No automatic cyclic collection in the setpoint callbacks: the 1 Hz diagnostics timer
+    collects instead (refcounting frees everything else at once, as always)."""
+    return runtime.main(InverseDynamicsNode, NODE_NAME, args, prog='inverse_dynamics_node',
+                        collect_in_node=True)
 
 
 if __name__ == '__main__':

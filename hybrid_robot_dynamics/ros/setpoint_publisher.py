@@ -34,8 +34,6 @@ import struct
 import sys
 
 import numpy as np
-import rclpy
-from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 
 from .. import interface
@@ -43,7 +41,7 @@ from ..codec.setpoint import encode_setpoints, setpoint_encoder
 from ..dynamics import PlatformState
 from ..params import PUBLISHER_PARAMETERS, coerce, spec
 from ..trajectories import scenario_state, time_grid
-from .node import init_or_explain, run
+from . import runtime
 from .parameters import declare_table
 from .qos import endpoint
 
@@ -112,15 +110,8 @@ class SetpointPublisher(Node):
 
 
 def main(args=None) -> int:
-    argv = list(sys.argv if args is None else args)
-    if not init_or_explain(argv, NODE_NAME):
-        return 1
-    try:
-        return run(SetpointPublisher, NODE_NAME, 'single')
-    except InvalidParameterTypeException as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 1
+    """``setpoint_publisher --ros-args ...``; the exit status."""
+    return runtime.main(SetpointPublisher, NODE_NAME, args, executor_kind='single')
 
 
 if __name__ == '__main__':
