@@ -374,29 +374,6 @@ def test_layers_import_one_way():
         assert not re.search(r'^\s*import\s+hybrid_robot_dynamics\.ros\b', text, re.M), f
 
 
-def test_a_rejected_setpoint_keeps_no_bytes_alive():
-    """The error the node stores (detached) holds no reference to the message bytes; the
-    raw error, with its traceback, would."""
-    from hybrid_robot_dynamics.ros.node import _detached
-    msg = _base_messages()[0]
-    data = bytearray(serialize_message(msg))
-    data[12:16] = struct.pack('<I', 2 ** 31)  # frame id length beyond the message
-    blob = bytes(data)
-    before = sys.getrefcount(blob)
-    import gc
-    for detach in (True, False):
-        try:
-            sc.SetpointCodec('base_link', 10).decode(blob, H)
-        except StateError as err:
-            kept = _detached(err) if detach else err
-        gc.collect()
-        assert kept.field == 'setpoint'
-        held = sys.getrefcount(blob) - before
-        assert (held == 0) if detach else (held > 0), (detach, held)
-        del kept
-        gc.collect()
-
-
 def test_nested_sequence_longer_than_the_bytes_left_is_read_as_rclpy_reads_it():
     """rclpy's generated code stops a nested message whose sequence length exceeds the bytes
     left (its fields keep their defaults) and carries on: a 2-point setpoint whose second

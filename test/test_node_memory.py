@@ -17,8 +17,8 @@ import tracemalloc
 import pytest
 from rclpy.serialization import serialize_message
 
+import msg_helpers as conv
 import ros_helpers as rh
-from hybrid_robot_dynamics.ros import conversions as conv
 from ros_helpers import MODEL, SAMPLES
 
 N_POINTS = 10_000
@@ -33,7 +33,11 @@ def node():
 
     context = Context()
     rclpy.init(context=context, domain_id=rh.DOMAIN_ID)
-    node = InverseDynamicsNode(context=context)
+    from rclpy.parameter import Parameter
+
+    # max_points above the test's size, so that the whole message is decoded and checked
+    node = InverseDynamicsNode(context=context, parameter_overrides=[
+        Parameter('max_points', Parameter.Type.INTEGER, N_POINTS)])
     try:
         yield node
     finally:
