@@ -44,7 +44,7 @@ def make_setpoint_bag(path: Path, n: int) -> Path:
     model = default_model()
     cycle = 3 * RATE_HZ
     state = scenario_state('general', np.arange(cycle) / RATE_HZ, model.h)
-    w = BagWriter(path)
+    w = BagWriter(path, bulk=True)
     topic = w.add_topic('/setpoint', setpoint.SETPOINT_TYPE)
     mc = w.mcap
     probe = setpoint.encode_setpoints(np.zeros(1, dtype=np.int64), state.slice(slice(0, 1)),

@@ -143,7 +143,7 @@ def test_flushed_chunks_survive_a_crash(tmp_path):
             str(i) for i in range(45)]
     assert yaml.safe_load(meta)['rosbag2_bagfile_information']['message_count'] == 45
     p = run_cli('info', snap)
-    assert p.returncode == 0 and 'Count: 45' in p.stdout and 'not finalised' in p.stdout
+    assert p.returncode == 0 and 'Count: 45' in p.stdout and 'not finalised' in p.stderr
     # without metadata.yaml too (the recorder died before its first flush wrote it)
     os.remove(snap / 'metadata.yaml')
     with BagReader(snap) as r:

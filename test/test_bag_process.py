@@ -220,6 +220,10 @@ def test_bad_input_one_line_errors(general_bag, tmp_path):
     assert_one_line_error(p, 'topic /setpoint has type std_msgs/msg/Float64MultiArray',
                           'expected trajectory_msgs/msg/MultiDOFJointTrajectory')
     p = run_cli('process', bag, '-o', bag)
+    assert_one_line_error(p, 'is, or is inside, the input')
+    p = run_cli('process', bag, '-o', tmp_path / 'o5')
+    assert p.returncode == 0, p.stderr
+    p = run_cli('process', bag, '-o', tmp_path / 'o5')
     assert_one_line_error(p, 'exists already')
     p = run_cli('process', bag, '-o', tmp_path / 'o4', '-p', 'geometry.h:=-1.0')
     assert p.returncode == 2 and 'geometry.h' in p.stderr
@@ -239,14 +243,14 @@ def _copy_bag(src, dst):
     return dst, dst / f'{dst.name}_0.mcap'
 
 
-@pytest.mark.parametrize('damage', ['truncate', 'chunk_bytes', 'magic', 'metadata'])
+@pytest.mark.parametrize('damage', ['header', 'chunk_bytes', 'magic', 'metadata'])
 def test_corrupt_mcap_fails_cleanly(general_bag, tmp_path, damage):
     bag, _, _ = general_bag
     d, f = _copy_bag(bag, tmp_path / 'bad')
     data = bytearray(f.read_bytes())
-    if damage == 'truncate':
-        f.write_bytes(data[:len(data) // 2])
-        needles = ('truncated MCAP',)
+    if damage == 'header':
+        f.write_bytes(data[:20])
+        needles = ('truncated MCAP', 'inside its header')
     elif damage == 'chunk_bytes':
         # the first chunk's compressed payload starts after its 9 + 37 + 4 + 4 + 8 byte header
         first_chunk = 8 + 9 + struct.unpack_from('<Q', data, 9)[0]
@@ -260,7 +264,7 @@ def test_corrupt_mcap_fails_cleanly(general_bag, tmp_path, damage):
         needles = ('not an MCAP file',)
     else:
         (d / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed')
-        needles = ('metadata.yaml', 'not YAML')
+        needles = ('metadata.yaml', 'not valid YAML')
     p = run_cli('process', d, '-o', tmp_path / 'out')
     assert_one_line_error(p, str(d), *needles)
     assert not (tmp_path / 'out').exists()
@@ -277,7 +281,7 @@ def test_reader_errors_are_typed(general_bag, tmp_path):
         BagWriter(bag)
     with pytest.raises(BagFormatError):
         d, f = _copy_bag(bag, tmp_path / 'cut')
-        f.write_bytes(f.read_bytes()[:100])
+        f.write_bytes(f.read_bytes()[:20])
         BagReader(d)
 
 

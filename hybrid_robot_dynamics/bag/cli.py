@@ -12,9 +12,10 @@ import sys
 from typing import Sequence
 
 from ..msgtypes import MessageTypeError
+from ..outputs import OutputError
 from .errors import BagError
 
-ERRORS = (BagError, MessageTypeError)
+ERRORS = (BagError, MessageTypeError, OutputError)
 """What the verbs turn into one line on stderr and exit status 2."""
 
 
@@ -55,9 +56,13 @@ def node_settings(params_file: str | None, overrides: Sequence[str]
     node_names = {p.name for p in params.NODE_PARAMETERS}
     node: dict = {}
     if params_file:
-        import yaml
-        with open(params_file, encoding='utf-8') as fh:
-            flat = params.flatten_params_yaml(yaml.safe_load(fh), str(params_file))
+        from .. import safe_yaml
+        from ..errors import ParameterError
+        try:
+            doc = safe_yaml.load_file(params_file)
+        except safe_yaml.YamlError as err:
+            raise ParameterError(str(params_file), None, str(err)) from None
+        flat = params.flatten_params_yaml(doc, str(params_file))
         node.update({n: params.coerce(n, v) for n, v in flat.items() if n in node_names})
     model_texts = []
     for text in overrides:
@@ -82,11 +87,14 @@ def _process(args) -> int:
             raise CliError(f'--base-frame {args.base_frame!r} contradicts base_frame = '
                            f'{node["base_frame"]!r} (-p or params file): give one')
         base_frame = args.base_frame
+    from ..outputs import exit_on_signals
     try:
-        rep = process.process_bag(args.bag, args.output, model,
-                                  setpoint_topic=args.setpoint_topic, csv=args.csv,
-                                  base_frame=base_frame, stderr=sys.stderr,
-                                  on_violation=node.get('limits.on_violation', 'reject'))
+        with exit_on_signals():
+            rep = process.process_bag(args.bag, args.output, model,
+                                      setpoint_topic=args.setpoint_topic, csv=args.csv,
+                                      base_frame=base_frame, stderr=sys.stderr,
+                                      on_violation=node.get('limits.on_violation', 'reject'),
+                                      inputs=(args.params,) if args.params else ())
     except ERRORS as err:
         raise _cli_error(err) from err
     lines = rep.summary().splitlines()
@@ -104,7 +112,11 @@ def setpoint_default_frame() -> str:
 def _info(args) -> int:
     from . import info
     try:
-        print(info.info_text(args.bag))
+        warnings: list = []
+        text = info.info_text(args.bag, warnings)
+        for line in warnings:
+            print(f'warning: {line}', file=sys.stderr)
+        print(text)
     except ERRORS as err:
         raise _cli_error(err) from err
     return 0
@@ -177,14 +189,14 @@ def add_parsers(sub) -> None:
                         description='Read the setpoints of BAG without DDS, compute the '
                                     'node\'s outputs in batches and write them to the bag '
                                     'OUT_BAG (actuator_forces, actuator_powers, '
-                                    'actuator_states, lock_torque); optionally the MODEL.md '
+                                    'actuator_states, lock_torque); optionally the exchange '
                                     'CSV with a tau_lock column. Limits (-p limits.*) are '
                                     'handled by -p limits.on_violation:=reject (default: '
                                     'such setpoints are rejected) or :=clamp, as the node '
                                     'does.')
     pr.add_argument('bag', metavar='BAG')
     pr.add_argument('-o', '--output', required=True, metavar='OUT_BAG')
-    pr.add_argument('--csv', metavar='OUT.csv', help='also write the MODEL.md CSV '
+    pr.add_argument('--csv', metavar='OUT.csv', help='also write the exchange CSV '
                                                      '(t = header.stamp in seconds)')
     _model_args(pr)
     pr.add_argument('--setpoint-topic', default='/setpoint', metavar='TOPIC',

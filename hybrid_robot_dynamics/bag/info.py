@@ -1,53 +1,93 @@
-"""``info``: what ``ros2 bag info`` prints, from ``metadata.yaml`` and the MCAP summary."""
+"""``info``: what Jazzy's ``ros2 bag info`` prints (rosbag2_py's ``format_bag_metadata``).
+
+The layout is rosbag2's: files, bag size, storage id, ROS distro, duration, start and end in
+local time, the message count without service events, one line per topic, then the
+services (the ``.../_service_event`` topics of ``pkg/srv/Name_Event`` types) with their event
+counts. Types, QoS and the file list come from ``metadata.yaml`` when there is one. Counts and
+times come from the messages in the MCAP files, so they are right even where
+``metadata.yaml`` or a Statistics record is stale or wrong (a killed recorder). Messages need
+no Python class: they are counted as raw bytes.
+"""
 
 from __future__ import annotations
 
-import datetime
 import os
+import time
+from pathlib import Path
 
-from .reader import BagReader
+from .reader import SERVICE_EVENT_SUFFIX, BagReader
 
-
-def _size(n: int) -> str:
-    for unit in ('B', 'KiB', 'MiB', 'GiB'):
-        if n < 1024 or unit == 'GiB':
-            return f'{n:.1f} {unit}' if unit != 'B' else f'{n} B'
-        n /= 1024
-    return f'{n:.1f} GiB'  # pragma: no cover
+INDENT = 19
+"""Width of the field names (rosbag2's "Topic information: ")."""
 
 
-def _time(ns: int) -> str:
-    t = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
-    return f'{t:%b %d %Y %H:%M:%S}.{ns % 10 ** 9:09d} ({ns // 10 ** 9}.{ns % 10 ** 9:09d})'
+def format_size(n: int) -> str:
+    """rosbag2's ``format_file_size``: B without decimals, else one decimal (KiB .. TiB)."""
+    size = float(n)
+    units = ('B', 'KiB', 'MiB', 'GiB', 'TiB')
+    i = 0
+    while size >= 1024 and i < 4:
+        size /= 1024
+        i += 1
+    return f'{size:.0f} {units[i]}' if i == 0 else f'{size:.1f} {units[i]}'
 
 
-def info_text(path: str | os.PathLike) -> str:
-    """The bag's files, size, storage, duration, start and end, message count and topics."""
+def _duration(ns: int) -> str:
+    sec, frac = divmod(int(ns), 10 ** 9)
+    return f'{sec}.{frac:09d}'
+
+
+def format_time(ns: int) -> str:
+    """rosbag2's ``format_time_point``: ``%b %e %Y %H:%M:%S.nnnnnnnnn (sec.nnnnnnnnn)`` in
+    local time."""
+    sec, frac = divmod(int(ns), 10 ** 9)
+    t = time.localtime(sec)
+    return (f'{time.strftime("%b", t)} {t.tm_mday:2d} {t.tm_year} '
+            f'{time.strftime("%H:%M:%S", t)}.{frac:09d} ({_duration(ns)})')
+
+
+def _bag_size(path: Path, files) -> int:
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.iterdir() if p.is_file())
+    return sum(os.path.getsize(f.path) for f in files)
+
+
+def info_text(path: str | os.PathLike, warnings: list | None = None) -> str:
+    """The text ``ros2 bag info`` prints (leading newline included, no trailing one).
+    Damage the reader stepped over is appended to ``warnings`` (one line each)."""
+    path = Path(path)
     with BagReader(path) as bag:
-        files = [f.path for f in bag.files]
-        size = sum(os.path.getsize(f) for f in files)
-        starts = [f.message_start_time for f in bag.files if f.message_counts()]
-        ends = [f.message_end_time for f in bag.files if f.message_counts()]
-        start = min(starts) if starts else 0
-        end = max(ends) if ends else 0
-        count = sum(t.message_count for t in bag.topics.values())
-        width = 19
-        lines = [f'{"Files:":<{width}}' + ('\n' + ' ' * width).join(f.name for f in files),
-                 f'{"Bag size:":<{width}}{_size(size)}',
-                 f'{"Storage id:":<{width}}mcap',
-                 f'{"ROS Distro:":<{width}}'
-                 + (bag.metadata.ros_distro if bag.metadata else 'unknown'),
-                 f'{"Duration:":<{width}}{(end - start) / 1e9:.9f}s',
-                 f'{"Start:":<{width}}{_time(start)}',
-                 f'{"End:":<{width}}{_time(end)}',
-                 f'{"Messages:":<{width}}{count}']
-        topics = [f'Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | '
-                  f'Serialization Format: {t.serialization_format}'
-                  for t in bag.topics.values()]
-        lines.append(f'{"Topic information:":<{width}}' + ('\n' + ' ' * width).join(topics))
-        if not bag.finalised:
-            lines.append('Note:              not finalised (no MCAP summary: the recorder did '
-                         'not stop cleanly); counts are from reading every chunk')
-        elif bag.metadata is None:
-            lines.append('Note:              no metadata.yaml; read from the MCAP file')
+        if warnings is not None:
+            warnings.extend(bag.warnings)
+        meta = bag.metadata
+        names = meta.relative_file_paths if meta else [f.path.name for f in bag.files]
+        start, end = bag.time_range()
+        topics = list(bag.topics.values())
+        services = list(bag.services.values())
+        count = sum(t.message_count for t in topics)
+        storage = (meta.storage_identifier if meta and meta.storage_identifier else 'mcap')
+        distro = meta.ros_distro if meta and meta.ros_distro else ''
+        if not distro:
+            for f in bag.files:
+                distro = f.metadata.get('rosbag2', {}).get('ROS_DISTRO', '')
+                if distro:
+                    break
+        pad = '\n' + ' ' * INDENT
+        lines = ['',
+                 'Files:             ' + pad.join(names),
+                 f'Bag size:          {format_size(_bag_size(path, bag.files))}',
+                 f'Storage id:        {storage}',
+                 f'ROS Distro:        {distro or "unknown"}',
+                 f'Duration:          {_duration(end - start)}s',
+                 f'Start:             {format_time(start)}',
+                 f'End:               {format_time(end)}',
+                 f'Messages:          {count}',
+                 'Topic information: ' + pad.join(
+                     f'Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | '
+                     f'Serialization Format: {t.serialization_format}' for t in topics),
+                 f'Service:           {len(services)}',
+                 'Service information: ' + ('\n' + ' ' * (INDENT + 2)).join(
+                     f'Service: {s.name[:-len(SERVICE_EVENT_SUFFIX)]} | '
+                     f'Type: {s.type[:-len("_Event")]} | Event Count: {s.message_count} | '
+                     f'Serialization Format: {s.serialization_format}' for s in services)]
     return '\n'.join(lines)

@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from .. import safe_yaml
 from .errors import BagFormatError, BagNotFoundError
 
 VERSION = 9
@@ -75,10 +76,12 @@ class BagMetadata:
     compression_mode: str = ''
     ros_distro: str = ROS_DISTRO
     custom_data: dict | None = None
+    file_paths: list[str] | None = None
 
     @property
     def relative_file_paths(self) -> list[str]:
-        return [f.path for f in self.files]
+        """``relative_file_paths`` as listed (what rosbag2 reads), else the files' paths."""
+        return list(self.file_paths) if self.file_paths else [f.path for f in self.files]
 
     def to_dict(self) -> dict:
         return {'rosbag2_bagfile_information': {
@@ -113,6 +116,9 @@ class _Dumper(yaml.SafeDumper):
     def increase_indent(self, flow=False, indentless=False):
         return super().increase_indent(flow, False)
 
+    def ignore_aliases(self, data):  # shared dicts are written out, never as anchors
+        return True
+
 
 def dump_yaml(doc: Any) -> str:
     return yaml.dump(doc, Dumper=_Dumper, default_flow_style=False, sort_keys=False,
@@ -132,91 +138,139 @@ def write_metadata(bag_dir: str | os.PathLike, meta: BagMetadata) -> None:
     os.replace(tmp, path)
 
 
+def _cut(value: Any, n: int = 200) -> str:
+    """``repr`` of a value from a file, at most about ``n`` characters."""
+    if isinstance(value, (dict, list)):
+        text = f'<{type(value).__name__} of {len(value)}>'
+    else:
+        text = repr(value)
+    return text if len(text) <= n else text[:n] + '...'
+
+
 def _ns(node: Any, key: str, where: str) -> int:
-    try:
-        return int(node[key])
-    except (KeyError, TypeError, ValueError) as err:
-        raise BagFormatError(f'{where}: missing or bad {key!r}') from err
+    value = node.get(key) if isinstance(node, dict) else None
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise BagFormatError(f'{where}: missing or bad {key!r}: {_cut(value)}')
+    return value
+
+
+def _int(value: Any, key: str, where: str, default: int = 0) -> int:
+    if value is None:
+        return default
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise BagFormatError(f'{where}: {key} must be an integer, got {_cut(value)}')
+    return value
+
+
+def _text(value: Any, key: str, where: str) -> str:
+    if value is None:
+        return ''
+    if not isinstance(value, (str, int, float)) or isinstance(value, bool):
+        raise BagFormatError(f'{where}: {key} must be a string, got {_cut(value)}')
+    return str(value)
+
+
+QOS_NAMES = {'history': {1: 'keep_last', 2: 'keep_all', 0: 'system_default'},
+             'reliability': {1: 'reliable', 2: 'best_effort', 0: 'system_default'},
+             'durability': {1: 'transient_local', 2: 'volatile', 0: 'system_default'},
+             'liveliness': {1: 'automatic', 3: 'manual_by_topic', 0: 'system_default'}}
+"""The enum numbers metadata versions <= 8 use for the QoS policies."""
 
 
 def parse_qos(value: Any, where: str) -> list[dict]:
-    """QoS profiles from ``metadata.yaml`` (version 9 lists, or version <= 8 YAML strings)."""
+    """QoS profiles from ``metadata.yaml`` (version 9 lists, or version <= 8 YAML strings).
+    ``depth`` must be an integer >= 0."""
     if value in (None, ''):
         return []
     if isinstance(value, str):
         try:
-            value = yaml.safe_load(value)
-        except yaml.YAMLError as err:
-            raise BagFormatError(f'{where}: offered_qos_profiles is not YAML: {err}') from err
+            value = safe_yaml.loads(value, f'{where}: offered_qos_profiles')
+        except safe_yaml.YamlError as err:
+            raise BagFormatError(str(err)) from err
+        if value in (None, ''):
+            return []
     if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-        raise BagFormatError(f'{where}: offered_qos_profiles is not a list of profiles')
-    names = {'history': {1: 'keep_last', 2: 'keep_all', 0: 'system_default'},
-             'reliability': {1: 'reliable', 2: 'best_effort', 0: 'system_default'},
-             'durability': {1: 'transient_local', 2: 'volatile', 0: 'system_default'},
-             'liveliness': {1: 'automatic', 3: 'manual_by_topic', 0: 'system_default'}}
+        raise BagFormatError(f'{where}: offered_qos_profiles is not a list of profiles: '
+                             f'{_cut(value)}')
     out = []
     for prof in value:
         prof = dict(prof)
-        for key, table in names.items():
-            if isinstance(prof.get(key), int):
+        for key, table in QOS_NAMES.items():
+            if isinstance(prof.get(key), int) and not isinstance(prof.get(key), bool):
                 prof[key] = table.get(prof[key], 'unknown')
+        depth = prof.get('depth', 0)
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
+            raise BagFormatError(f'{where}: offered_qos_profiles depth must be an integer '
+                                 f'>= 0, got {_cut(depth)}')
         out.append(prof)
     return out
 
 
 def read_metadata(bag_dir: str | os.PathLike) -> BagMetadata:
-    """Parse ``BAG/metadata.yaml``. Raises :class:`BagNotFoundError` if it is missing and
-    :class:`BagFormatError` if it is not a rosbag2 metadata file."""
+    """Parse ``BAG/metadata.yaml`` (any rosbag2 version, through the package's bounded YAML
+    reader: no aliases). Raises :class:`BagNotFoundError` if it is missing and
+    :class:`BagFormatError` if it is not a rosbag2 metadata file; values are quoted up to
+    about 200 characters."""
     path = Path(bag_dir) / METADATA_NAME
+    if not path.is_file():
+        raise BagNotFoundError(f'{path}: no such file')
     try:
-        text = path.read_text(encoding='utf-8')
-    except FileNotFoundError as err:
-        raise BagNotFoundError(f'{path}: no such file') from err
-    except OSError as err:
-        raise BagNotFoundError(f'{path}: {err.strerror}') from err
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise BagFormatError(f'{path}: not YAML: {str(err).splitlines()[0]}') from err
+        doc = safe_yaml.load_file(path)
+    except safe_yaml.YamlError as err:
+        raise BagFormatError(' '.join(str(err).split())) from err
     info = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise BagFormatError(f'{path}: no rosbag2_bagfile_information')
     where = str(path)
+    version = _int(info.get('version'), 'version', where)
     topics = []
-    for item in info.get('topics_with_message_count') or []:
-        try:
-            tm = item['topic_metadata']
-            topics.append(TopicMetadata(
-                name=str(tm['name']), type=str(tm['type']),
-                message_count=int(item.get('message_count', 0)),
-                serialization_format=str(tm.get('serialization_format', 'cdr')),
-                offered_qos_profiles=parse_qos(tm.get('offered_qos_profiles'), where),
-                type_description_hash=str(tm.get('type_description_hash', '') or '')))
-        except (KeyError, TypeError, ValueError) as err:
-            raise BagFormatError(f'{path}: bad topic entry {item!r}') from err
+    for k, item in enumerate(info.get('topics_with_message_count') or []):
+        w = f'{where}: topics_with_message_count[{k}]'
+        tm = item.get('topic_metadata') if isinstance(item, dict) else None
+        if not isinstance(tm, dict) or 'name' not in tm or 'type' not in tm:
+            raise BagFormatError(f'{w}: no topic_metadata with name and type: {_cut(item)}')
+        topics.append(TopicMetadata(
+            name=_text(tm['name'], 'name', w), type=_text(tm['type'], 'type', w),
+            message_count=_int(item.get('message_count'), 'message_count', w),
+            serialization_format=_text(tm.get('serialization_format', 'cdr'),
+                                       'serialization_format', w),
+            offered_qos_profiles=parse_qos(tm.get('offered_qos_profiles'), w),
+            type_description_hash=_text(tm.get('type_description_hash'),
+                                        'type_description_hash', w)))
+    paths = info.get('relative_file_paths') or []
+    if not isinstance(paths, list):
+        raise BagFormatError(f'{where}: relative_file_paths is not a list: {_cut(paths)}')
+    names = [_text(p, f'relative_file_paths[{k}]', where) for k, p in enumerate(paths)]
     files = []
-    for item in info.get('files') or []:
-        try:
-            files.append(FileInfo(
-                str(item['path']), _ns(item['starting_time'], 'nanoseconds_since_epoch', where),
-                _ns(item['duration'], 'nanoseconds', where), int(item.get('message_count', 0))))
-        except (KeyError, TypeError) as err:
-            raise BagFormatError(f'{path}: bad files entry {item!r}') from err
+    for k, item in enumerate(info.get('files') or []):
+        w = f'{where}: files[{k}]'
+        if not isinstance(item, dict) or 'path' not in item:
+            raise BagFormatError(f'{w}: no path: {_cut(item)}')
+        files.append(FileInfo(
+            _text(item['path'], 'path', w), _ns(item.get('starting_time'),
+                                                'nanoseconds_since_epoch', w),
+            _ns(item.get('duration'), 'nanoseconds', w),
+            _int(item.get('message_count'), 'message_count', w)))
+    if not names:
+        names = [f.path for f in files]
     if not files:
-        files = [FileInfo(str(p), 0, 0, 0) for p in info.get('relative_file_paths') or []]
-    if not files:
+        files = [FileInfo(p, 0, 0, 0) for p in names]
+    if not names:
         raise BagFormatError(f'{path}: lists no files')
+    custom = info.get('custom_data')
     return BagMetadata(
         topics=topics, files=files,
-        starting_time_ns=_ns(info.get('starting_time') or {}, 'nanoseconds_since_epoch', where),
-        duration_ns=_ns(info.get('duration') or {}, 'nanoseconds', where),
-        message_count=int(info.get('message_count', 0)),
-        version=int(info.get('version', 0)),
-        storage_identifier=str(info.get('storage_identifier', '')),
-        compression_format=str(info.get('compression_format', '') or ''),
-        compression_mode=str(info.get('compression_mode', '') or ''),
-        ros_distro=str(info.get('ros_distro', '') or ''),
-        custom_data=info.get('custom_data'))
+        starting_time_ns=_ns(info.get('starting_time') or {'nanoseconds_since_epoch': 0},
+                             'nanoseconds_since_epoch', where),
+        duration_ns=_ns(info.get('duration') or {'nanoseconds': 0}, 'nanoseconds', where),
+        message_count=_int(info.get('message_count'), 'message_count', where),
+        version=version,
+        storage_identifier=_text(info.get('storage_identifier'), 'storage_identifier', where),
+        compression_format=_text(info.get('compression_format'), 'compression_format', where),
+        compression_mode=_text(info.get('compression_mode'), 'compression_mode', where),
+        ros_distro=_text(info.get('ros_distro'), 'ros_distro', where),
+        custom_data=custom if isinstance(custom, dict) else None,
+        file_paths=names)
 
 
 def qos_from_endpoint(qos) -> dict:

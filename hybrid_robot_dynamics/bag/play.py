@@ -24,12 +24,36 @@ SETTLE_S = 0.2
 """Pause after the subscribers matched, so that their side of discovery completes too."""
 
 
+def _short(text: str, n: int = 200) -> str:
+    return text if len(text) <= n else text[:n] + '...'
+
+
+def check_topic_name(name: str, what: str) -> str:
+    """``name`` made absolute, if it is a valid ROS 2 topic name (rcl's rules: letters,
+    digits, ``_`` and ``/`` separators; no empty token, no token starting with a digit, no
+    trailing ``/``); else :class:`BagError` naming it."""
+    full = name if name.startswith('/') else '/' + name
+    tokens = full[1:].split('/')
+    bad = None
+    if full == '/' or full.endswith('/'):
+        bad = 'ends with "/"'
+    elif any(not t for t in tokens):
+        bad = 'has an empty token ("//")'
+    elif any(not all(c.isascii() and (c.isalnum() or c == '_') for c in t) for t in tokens):
+        bad = 'may hold only letters, digits, "_" and "/"'
+    elif any(t[0].isdigit() for t in tokens):
+        bad = 'has a token starting with a digit'
+    if bad:
+        raise BagError(f'{what} {_short(name)!r}: not a valid ROS 2 topic name ({bad})')
+    return full
+
+
 def parse_remap(text: str) -> tuple[str, str]:
-    """``FROM:=TO`` -> ``('/FROM', '/TO')``."""
+    """``FROM:=TO`` -> ``('/FROM', '/TO')``; both must be valid ROS 2 topic names."""
     src, sep, dst = text.partition(':=')
     if not sep or not src or not dst:
-        raise BagError(f'--remap {text!r}: expected FROM:=TO')
-    return (src if src.startswith('/') else '/' + src, dst if dst.startswith('/') else '/' + dst)
+        raise BagError(f'--remap {_short(text)!r}: expected FROM:=TO')
+    return (check_topic_name(src, '--remap FROM'), check_topic_name(dst, '--remap TO'))
 
 
 def _qos(profiles: list):
@@ -53,12 +77,18 @@ def run_play(bag: str, *, rate: float = 1.0, loop: bool = False,
     remaps = remaps or {}
     reader = BagReader(bag)
     try:
-        names = list(reader.topics)
+        for line in reader.warnings:
+            print(f'play: warning: {line}', file=stderr, flush=True)
+        names = list(reader.declared_topics())
         if topics:
             names = [reader.topic(t).name for t in topics]
-        for src in remaps:
-            if src not in reader.topics:
-                raise TopicError(f'{bag}: --remap {src}: no such topic in the bag')
+        resolved = {}
+        for src, dst in remaps.items():
+            try:
+                resolved[reader.topic(src).name] = dst
+            except TopicError:
+                raise TopicError(f'{bag}: --remap {src}: no such topic in the bag') from None
+        remaps = resolved
         return _play(reader, names, rate, loop, remaps, wait_for_subscribers_s,
                      max(1, min_subscribers), stderr, node_name)
     finally:
@@ -71,6 +101,8 @@ def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
+    # the bag names the types: each resolves through the ament index or is refused here
+    classes = {name: msgdefs.message_class(reader.topic(name).type) for name in names}
     stop = {'flag': False}
 
     def on_signal(signum, frame):  # noqa: ARG001
@@ -84,8 +116,8 @@ def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name
         node = rclpy.create_node(node_name, start_parameter_services=False)
         pubs = {}
         for name in names:
-            info = reader.topics[name]
-            cls = msgdefs.message_class(info.type)
+            info = reader.topic(name)
+            cls = classes[name]
             pubs[name] = node.create_publisher(cls, remaps.get(name, name),
                                                _qos(info.offered_qos_profiles))
         deadline = time.monotonic() + wait_s

@@ -12,12 +12,13 @@ rest are processed.
 Limits (``limits.*``) are handled as the node does by ``limits.on_violation``: ``reject``
 counts a sample beyond a limit as rejected (reason: the violation's ``describe()``);
 ``clamp`` writes its forces clamped to ``limits.max_force`` (powers = clamped f * v, effort =
-clamped f) and counts it as clamped. The optional CSV is MODEL.md's plus a ``tau_lock``
+clamped f) and counts it as clamped. The optional CSV is the exchange CSV plus a ``tau_lock``
 column.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import sys
@@ -246,90 +247,98 @@ class Progress:
             self.stream.flush()
 
 
-def temporary_path(target: Path) -> Path:
-    return target.with_name(f'.{target.name}.partial-{os.getpid()}')
-
-
 def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotModel, *,
                 setpoint_topic: str = '/setpoint', csv: str | None = None,
                 base_frame: str = setpoint.DEFAULT_BASE_FRAME, stderr: TextIO = sys.stderr,
                 progress: bool | None = None, compression: str = 'zstd',
                 csv_writer: Callable | None = None,
-                on_violation: str = 'reject') -> ProcessReport:
+                on_violation: str = 'reject', inputs: tuple = ()) -> ProcessReport:
     """Process ``bag`` into the bag ``output`` (see the module docstring); ``on_violation``
-    is the node parameter ``limits.on_violation`` (``'reject'`` | ``'clamp'``). Raises
-    :class:`~.errors.BagError` (or :class:`~..errors.HybridRobotError`) on failure, leaving
-    nothing at ``output``."""
+    is the node parameter ``limits.on_violation`` (``'reject'`` | ``'clamp'``); ``inputs``
+    names further input files (a params file) that no output may be or be inside. Raises
+    :class:`~.errors.BagError`, :class:`~..outputs.OutputError` (or
+    :class:`~..errors.HybridRobotError`) on failure, leaving nothing at ``output`` or
+    ``csv``: the outputs are written to fresh temporaries beside them and renamed at the
+    end; the temporaries go on every failure, SIGINT and SIGTERM included (under
+    :func:`..outputs.exit_on_signals`)."""
+    from ..outputs import atomic_dir, atomic_path, check_outputs
     from ..params import coerce
     on_violation = coerce('limits.on_violation', on_violation)
     t0 = time.perf_counter()
     target = Path(output)
-    if target.exists():
+    check_outputs([target, csv], [bag, *inputs])
+    if target.exists() or target.is_symlink():
         raise BagExistsError(f'{target}: exists already, not overwriting')
-    if csv is not None and Path(csv).exists() and Path(csv).is_dir():
+    if csv is not None and Path(csv).is_dir():
         raise BagExistsError(f'{csv}: is a directory')
     with BagReader(bag) as reader:
         topic = reader.topic(setpoint_topic, setpoint.SETPOINT_TYPE)
+        for line in reader.warnings:
+            print(f'warning: {line}', file=stderr, flush=True)
         report = ProcessReport(str(bag), topic.name, str(target), csv=csv)
-        tmp = temporary_path(target)
-        writer = BagWriter(tmp, name=target.name, compression=compression)
-        try:
-            enc = OutputEncoder(writer, base_frame)
-            bar = Progress(topic.message_count, stderr, progress)
-            table = [] if csv else None
-            pending: list = []
-            pending_n = 0
-            index = 0
+        with contextlib.ExitStack() as outputs:
+            tmp = outputs.enter_context(atomic_dir(target))
+            csv_tmp = outputs.enter_context(atomic_path(csv)) if csv is not None else None
+            writer = BagWriter(tmp, name=target.name, compression=compression, bulk=True,
+                               create=False)
+            try:
+                enc = OutputEncoder(writer, base_frame)
+                bar = Progress(reader.expected_count(topic.name), stderr, progress)
+                table = [] if csv else None
+                pending: list = []
+                pending_n = 0
+                index = 0
 
-            def flush_pending() -> None:
-                nonlocal pending, pending_n
-                if not pending:
-                    return
-                sp = pending[0] if len(pending) == 1 else _concat(pending)
-                pending, pending_n = [], 0
-                ok, res, rej = compute(model, sp.state)
-                for pos, reason in rej:
-                    _reject(report, int(sp.index[pos]), reason)
-                good = sp.take(ok)
-                keep, res, hits = apply_limits(model, res, on_violation)
-                if on_violation == 'clamp':
-                    report.clamped += len(hits)
-                    for pos, reason in hits[:max(0, MAX_REPORTED - len(report.first_clamped))]:
-                        report.first_clamped.append((int(good.index[pos]), reason))
-                else:
-                    for pos, reason in hits:
-                        _reject(report, int(good.index[pos]), reason)
-                    if len(hits):
-                        good = good.take(keep)
-                report.processed += len(good)
-                enc.write(good.log_time, good.publish_time, good.stamp_ns, res)
+                def flush_pending() -> None:
+                    nonlocal pending, pending_n
+                    if not pending:
+                        return
+                    sp = pending[0] if len(pending) == 1 else _concat(pending)
+                    pending, pending_n = [], 0
+                    ok, res, rej = compute(model, sp.state)
+                    for pos, reason in rej:
+                        _reject(report, int(sp.index[pos]), reason)
+                    good = sp.take(ok)
+                    keep, res, hits = apply_limits(model, res, on_violation)
+                    if on_violation == 'clamp':
+                        report.clamped += len(hits)
+                        for pos, reason in hits[:max(0, MAX_REPORTED
+                                                     - len(report.first_clamped))]:
+                            report.first_clamped.append((int(good.index[pos]), reason))
+                    else:
+                        for pos, reason in hits:
+                            _reject(report, int(good.index[pos]), reason)
+                        if len(hits):
+                            good = good.take(keep)
+                    report.processed += len(good)
+                    enc.write(good.log_time, good.publish_time, good.stamp_ns, res)
+                    if table is not None:
+                        table.append((good.stamp_ns, res))
+
+                for _, arrays in reader.iter_chunks([topic.name]):
+                    if not len(arrays):
+                        continue
+                    sp, rej = setpoint.decode(arrays, index, model.h, base_frame)
+                    index += len(arrays)
+                    report.total += len(arrays)
+                    for i, reason in rej:
+                        _reject(report, i, reason)
+                    if len(sp):
+                        pending.append(sp)
+                        pending_n += len(sp)
+                    if pending_n >= BATCH:
+                        flush_pending()
+                    bar.update(index)
+                flush_pending()
+                bar.done()
+                report.first_rejections.sort()
+                report.first_rejections = report.first_rejections[:MAX_REPORTED]
                 if table is not None:
-                    table.append((good.stamp_ns, res))
-
-            for _, arrays in reader.iter_chunks([topic.name]):
-                if not len(arrays):
-                    continue
-                sp, rej = setpoint.decode(arrays, index, model.h, base_frame)
-                index += len(arrays)
-                report.total += len(arrays)
-                for i, reason in rej:
-                    _reject(report, i, reason)
-                if len(sp):
-                    pending.append(sp)
-                    pending_n += len(sp)
-                if pending_n >= BATCH:
-                    flush_pending()
-                bar.update(index)
-            flush_pending()
-            bar.done()
-            report.first_rejections.sort()
-            report.first_rejections = report.first_rejections[:MAX_REPORTED]
-            if table is not None:
-                _write_csv(csv, table, csv_writer)
-            writer.close(rename_to=target)
-        except BaseException:
-            writer.abort()
-            raise
+                    _write_csv(csv_tmp, table, csv_writer)
+                writer.close()
+            except BaseException:
+                writer.mcap.abort()
+                raise
     report.seconds = time.perf_counter() - t0
     return report
 
@@ -353,7 +362,9 @@ def _concat(parts: list) -> setpoint.Setpoints:
                         for f in PlatformState.FIELDS)))
 
 
-def _write_csv(path: str, table: list, csv_writer: Callable | None) -> None:
+def _write_csv(path, table: list, csv_writer: Callable | None) -> None:
+    """The CSV (the exchange columns plus ``tau_lock``) into ``path``, a fresh temporary
+    that :func:`..outputs.atomic_path` renames into place."""
     from .. import report as report_mod
     if table:
         stamp = np.concatenate([s for s, _ in table])
@@ -365,4 +376,13 @@ def _write_csv(path: str, table: list, csv_writer: Callable | None) -> None:
         res = [np.empty((0, 6)) for _ in range(4)]
         lock = np.empty(0)
     t = (stamp // 1_000_000_000).astype(float) + (stamp % 1_000_000_000) * 1e-9
-    (csv_writer or report_mod.write_csv)(str(path), t, *res, extra=[('tau_lock', lock)])
+    if csv_writer is not None:
+        csv_writer(str(path), t, *res, extra=[('tau_lock', lock)])
+        return
+    values = np.hstack([report_mod.csv_table(t, *res) + 0.0, lock.reshape(-1, 1) + 0.0])
+    with open(path, 'w', encoding='ascii', newline='\n') as fh:
+        fh.write(','.join(list(report_mod.CSV_COLUMNS) + ['tau_lock']) + '\n')
+        for row in values:
+            fh.write(','.join('%.17g' % v for v in row) + '\n')
+        fh.flush()
+        os.fsync(fh.fileno())

@@ -1,77 +1,84 @@
-"""MCAP reader for rosbag2 bags, with batch access to the messages of each chunk.
+"""Reading rosbag2 bags in MCAP storage: the file structure through the ``mcap`` library, the
+Message records of each chunk in bulk with numpy.
 
-:class:`McapReader` reads one MCAP file: the summary (schemas, channels, statistics, chunk
-indexes) when the file is finalised, or else a linear scan of the data section (a file whose
-recorder was killed: every complete chunk is read; a record cut off in the middle is an error,
-as is a bad magic, a CRC mismatch or a chunk that does not decompress). Messages come chunk by
-chunk as :class:`MessageArrays` (numpy arrays of channel, sequence, times and the data's offset
-and size in the uncompressed chunk), found through the chunk's message indexes when they are
-there and consistent, by walking the chunk's records otherwise.
+What the ``mcap`` library does here (``mcap.stream_reader``, ``mcap.reader``,
+``mcap.records``): the magic, every record other than Message (Header, Footer, the summary,
+Schema, Channel, Chunk, Chunk Index, Statistics, Metadata, Data End), chunk decompression and
+the chunk and data-section CRCs, skipping records it does not know, and noticing a file that
+ends in the middle of a record.
+
+What this module does itself: it finds the Message records inside a decompressed chunk and
+reads their fixed 31-byte heads (channel, sequence, log time, publish time) for all of a chunk's
+messages at once with numpy. The library would build one Python object per message, about 26
+times slower. A chunk whose messages all have the same size, the usual case for a recorded
+setpoint topic, is checked and read without a Python loop.
+
+:class:`McapFile` opens one file:
+
+* with a summary that has chunk indexes, the chunks come from the indexes;
+* otherwise the data section is read from the start: a complete file without a summary, or a
+  file whose recorder was killed. Every record before the first cut or unreadable byte counts,
+  and the data-section CRC is checked when the file has one;
+* channels and schemas come from the summary when it lists them, otherwise from the records
+  inside the chunks;
+* counts and times always come from the messages themselves. A Statistics record is never
+  trusted for them.
 
 :class:`BagReader` opens a bag directory (``metadata.yaml`` and its files), a directory holding
-only ``.mcap`` files (a bag whose recorder was killed before it wrote ``metadata.yaml``), or one
-``.mcap`` file.
+only ``.mcap`` files (the recorder died before it wrote ``metadata.yaml``), or one ``.mcap``
+file. Its messages come in log-time order across files and chunks, as ``ros2 bag play``
+plays them: chunks are merged where their time ranges overlap.
 """
 
 from __future__ import annotations
 
+import io
 import os
 import struct
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
 
 import numpy as np
-import yaml
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import (EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded,
+                             UnsupportedCompressionError)
+from mcap.opcode import Opcode
+from mcap.reader import FOOTER_SIZE, SeekingReader
+from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema,
+                          Statistics)
+from mcap.stream_reader import (MAGIC_SIZE, CRCValidationError, StreamReader,
+                                get_chunk_data_stream, read_magic)
 
+from .. import safe_yaml
 from . import layout
 from .errors import BagFormatError, BagNotFoundError, TopicError
-from .writer import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END, OP_FOOTER,
-                     OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_SCHEMA,
-                     OP_STATISTICS)
 
-_U64_MAX = 2 ** 64 - 1
-_HEADER_FIELDS = np.dtype([('op', 'u1'), ('len', '<u8'), ('channel', '<u2'), ('seq', '<u4'),
-                           ('log', '<u8'), ('pub', '<u8')])
+RECORD_LIMIT = 1 << 30
+"""The largest record (and uncompressed chunk) accepted, bytes: a larger length is taken as
+corruption instead of an allocation."""
+LOOSE_BATCH = 4096
+"""Messages outside chunks (an unchunked file) are grouped into batches of this many."""
+SERVICE_EVENT_SUFFIX = '/_service_event'
 
-
-@dataclass(frozen=True)
-class Schema:
-    id: int
-    name: str
-    encoding: str
-    data: bytes
-
-
-@dataclass(frozen=True)
-class Channel:
-    id: int
-    schema_id: int
-    topic: str
-    message_encoding: str
-    metadata: dict
-
-
-@dataclass(frozen=True)
-class ChunkInfo:
-    """Where a chunk is: file offset and length of the Chunk record, its time range, and the
-    file range of the message index records after it (length 0: none)."""
-
-    start: int
-    length: int
-    message_start_time: int
-    message_end_time: int
-    index_offsets: tuple = ()
-    index_length: int = 0
+_MESSAGE_HEAD = np.dtype([('op', 'u1'), ('len', '<u8'), ('channel', '<u2'), ('seq', '<u4'),
+                          ('log', '<u8'), ('pub', '<u8')])
+"""The fixed head of a Message record: opcode, record length, then the Message fields before
+its data (31 bytes)."""
+_FRAME = 9
+"""Opcode (1 byte) and record length (8 bytes) before every record's body."""
+_U64 = struct.Struct('<Q')
+_NO_TOPIC = np.uint16(0xFFFF)
 
 
 @dataclass
 class MessageArrays:
-    """The messages of one chunk (file order), optionally of some channels only.
+    """A batch of messages in log-time order.
 
     ``channel`` (uint16), ``sequence`` (uint32), ``log_time`` and ``publish_time`` (int64,
-    ns), ``offset`` and ``size`` (int64) locate each message's data in ``buf``.
+    ns), ``offset`` and ``size`` (int64) locate each message's data in ``buf``. From
+    :class:`McapFile` the channel ids are the file's; from :class:`BagReader` they are the
+    bag's topic ids (``BagReader.topic_names``).
     """
 
     buf: bytes
@@ -121,47 +128,72 @@ def _empty_arrays(buf: bytes = b'') -> MessageArrays:
                          z, z, z, z)
 
 
-def _read_str(buf, pos: int) -> tuple[str, int]:
-    (n,) = struct.unpack_from('<I', buf, pos)
-    pos += 4
-    if pos + n > len(buf):
-        raise ValueError('string runs past the end of its record')
-    return bytes(buf[pos:pos + n]).decode('utf-8'), pos + n
+def _sorted(arrays: MessageArrays) -> MessageArrays:
+    """Stable log-time order (file order among equal times)."""
+    t = arrays.log_time
+    if len(t) < 2 or bool(np.all(t[1:] >= t[:-1])):
+        return arrays
+    return arrays.select(np.argsort(t, kind='stable'))
 
 
-def _read_map(buf, pos: int) -> tuple[dict, int]:
-    (n,) = struct.unpack_from('<I', buf, pos)
-    pos += 4
-    end = pos + n
-    out = {}
-    while pos < end:
-        k, pos = _read_str(buf, pos)
-        v, pos = _read_str(buf, pos)
-        out[k] = v
-    return out, end
+def _concat(parts: list[MessageArrays]) -> MessageArrays:
+    """One batch of several (their buffers joined), in stable log-time order."""
+    if len(parts) == 1:
+        return _sorted(parts[0])
+    shift = np.cumsum([0] + [len(p.buf) for p in parts[:-1]])
+    merged = MessageArrays(
+        b''.join(p.buf for p in parts),
+        np.concatenate([p.channel for p in parts]),
+        np.concatenate([p.sequence for p in parts]),
+        np.concatenate([p.log_time for p in parts]),
+        np.concatenate([p.publish_time for p in parts]),
+        np.concatenate([p.offset + s for p, s in zip(parts, shift)]),
+        np.concatenate([p.size for p in parts]))
+    return _sorted(merged)
 
 
-def _parse_schema(body) -> Schema:
-    (sid,) = struct.unpack_from('<H', body, 0)
-    name, pos = _read_str(body, 2)
-    enc, pos = _read_str(body, pos)
-    (n,) = struct.unpack_from('<I', body, pos)
-    return Schema(sid, name, enc, bytes(body[pos + 4:pos + 4 + n]))
+@dataclass(frozen=True)
+class ChunkRef:
+    """One chunk of a file: where a record reader started at ``offset`` meets it next, its
+    declared time range, and the channel ids its index lists (None: not known)."""
+
+    file: int
+    order: int
+    offset: int
+    start: int
+    end: int
+    channels: frozenset | None = None
 
 
-def _parse_channel(body) -> Channel:
-    cid, sid = struct.unpack_from('<HH', body, 0)
-    topic, pos = _read_str(body, 4)
-    enc, pos = _read_str(body, pos)
-    meta, pos = _read_map(body, pos)
-    return Channel(cid, sid, topic, enc, meta)
+@dataclass
+class _Stats:
+    counts: dict = field(default_factory=dict)
+    start: int | None = None
+    end: int | None = None
+
+    def add(self, arrays: MessageArrays) -> None:
+        if not len(arrays):
+            return
+        ids, n = np.unique(arrays.channel, return_counts=True)
+        for cid, k in zip(ids.tolist(), n.tolist()):
+            self.counts[cid] = self.counts.get(cid, 0) + k
+        lo, hi = int(arrays.log_time.min()), int(arrays.log_time.max())
+        self.start = lo if self.start is None else min(self.start, lo)
+        self.end = hi if self.end is None else max(self.end, hi)
 
 
-class McapReader:
-    """Read one MCAP file (see the module docstring)."""
+def _short(text: str, n: int = 200) -> str:
+    return text if len(text) <= n else text[:n] + '...'
 
-    def __init__(self, path: str | os.PathLike):
+
+class McapFile:
+    """One MCAP file (see the module docstring). Raises :class:`BagNotFoundError` or
+    :class:`BagFormatError`; damage the reader can step over (a cut at the end, an
+    unreadable summary) goes to :attr:`warnings` instead."""
+
+    def __init__(self, path: str | os.PathLike, index: int = 0):
         self.path = Path(path)
+        self.index = index
         try:
             self._fh = open(self.path, 'rb')
         except FileNotFoundError as err:
@@ -171,24 +203,27 @@ class McapReader:
         self.size = os.fstat(self._fh.fileno()).st_size
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
-        self.chunks: list[ChunkInfo] = []
-        self.channel_counts: dict[int, int] = {}
+        self.chunks: list[ChunkRef] = []
+        self.loose: list[MessageArrays] = []
         self.metadata: dict[str, dict] = {}
+        self.statistics: Statistics | None = None
         self.profile = ''
         self.library = ''
-        self.finalised = False
-        self.message_start_time = 0
-        self.message_end_time = 0
-        self._counted = False
+        self.has_summary = False
+        self.complete = False
+        self.truncated_at: int | None = None
+        self.warnings: list[str] = []
+        self._stats: dict[int, _Stats] = {}
         try:
             self._open()
         except BagFormatError:
             self._fh.close()
             raise
-        except (struct.error, ValueError, UnicodeDecodeError) as err:
+        except (struct.error, ValueError, UnicodeDecodeError, McapError) as err:
             self._fh.close()
-            raise BagFormatError(f'{self.path}: corrupt MCAP: {err}') from err
+            raise self._err(f'corrupt MCAP: {_short(str(err))}') from err
 
+    # -- helpers -----------------------------------------------------------------------------
     def close(self) -> None:
         self._fh.close()
 
@@ -201,275 +236,308 @@ class McapReader:
     def _err(self, text: str) -> BagFormatError:
         return BagFormatError(f'{self.path}: {text}')
 
-    def _pread(self, offset: int, n: int) -> bytes:
+    def _warn(self, text: str) -> None:
+        self.warnings.append(f'{self.path}: {text}')
+
+    @property
+    def finalised(self) -> bool:
+        """The file ends with its footer (the writer closed it)."""
+        return self.complete
+
+    def _records(self, offset: int, **kw) -> Iterator:
         self._fh.seek(offset)
-        data = self._fh.read(n)
-        if len(data) != n:
-            raise self._err(f'truncated MCAP: {n} bytes expected at byte {offset}, the file '
-                            f'ends at byte {self.size}')
-        return data
+        return StreamReader(self._fh, skip_magic=True, record_size_limit=RECORD_LIMIT,
+                            **kw).records
 
     # -- opening -----------------------------------------------------------------------------
     def _open(self) -> None:
-        if self.size < 8 or self._pread(0, 8) != MAGIC:
-            raise self._err('not an MCAP file (bad magic)')
-        op, n = struct.unpack('<BQ', self._pread(8, 9))
-        if op != OP_HEADER or n > self.size:
-            raise self._err('corrupt MCAP: no Header record at byte 8')
-        body = self._pread(17, n)
-        self.profile, pos = _read_str(body, 0)
-        self.library, _ = _read_str(body, pos)
-        self._data_start = 17 + n
+        self._fh.seek(0)
+        try:
+            header = next(StreamReader(self._fh, record_size_limit=RECORD_LIMIT).records)
+        except InvalidMagic as err:
+            raise self._err('not an MCAP file (bad magic)') from err
+        except (EndOfFile, struct.error) as err:
+            raise self._err(f'truncated MCAP: the file ends at byte {self.size}, inside its '
+                            'header') from err
+        if not isinstance(header, Header):
+            raise self._err('corrupt MCAP: no Header record after the magic')
+        self.profile, self.library = header.profile, header.library
         if not self._read_summary():
             self._scan()
+        if self._channels_incomplete():
+            for ref in self.chunks:
+                self.read_chunk(ref)
+
+    def _footer(self) -> Footer | None:
+        if self.size < 2 * MAGIC_SIZE + FOOTER_SIZE:
+            return None
+        self._fh.seek(self.size - MAGIC_SIZE)
+        try:
+            read_magic(ReadDataStream(self._fh))
+        except (InvalidMagic, EndOfFile, struct.error):
+            return None
+        try:
+            footer = next(self._records(self.size - MAGIC_SIZE - FOOTER_SIZE))
+        except (McapError, struct.error, ValueError, StopIteration):
+            return None
+        return footer if isinstance(footer, Footer) else None
 
     def _read_summary(self) -> bool:
-        if self.size < self._data_start + 37:
+        footer = self._footer()
+        if footer is None:
             return False
-        tail = self._pread(self.size - 37, 37)
-        if tail[-8:] != MAGIC or tail[0] != OP_FOOTER:
+        self.complete = True
+        if footer.summary_start == 0:
+            return False     # a complete file without a summary: read its data section
+        try:
+            self._fh.seek(0)
+            summary = SeekingReader(self._fh, record_size_limit=RECORD_LIMIT).get_summary()
+        except (McapError, struct.error, ValueError, UnicodeDecodeError) as err:
+            self._warn(f'unreadable MCAP summary ({_short(str(err))}); reading the data '
+                       'section instead')
             return False
-        _, _, summary_start, _, crc = struct.unpack('<BQQQI', tail[:29])
-        if summary_start == 0:
+        if summary is None:
             return False
-        if not self._data_start <= summary_start <= self.size - 37:
-            raise self._err(f'corrupt MCAP: summary start {summary_start} outside the file')
-        summary = self._pread(summary_start, self.size - 37 - summary_start)
-        if crc and zlib.crc32(summary + tail[:25]) != crc:
-            raise self._err('corrupt MCAP: summary CRC mismatch')
-        pos = 0
-        stats = None
-        while pos < len(summary):
-            op, n = struct.unpack_from('<BQ', summary, pos)
-            body = memoryview(summary)[pos + 9:pos + 9 + n]
-            if len(body) != n:
-                raise self._err(f'corrupt MCAP: summary record at byte {summary_start + pos} '
-                                'runs past the footer')
-            if op == OP_SCHEMA:
-                s = _parse_schema(body)
-                self.schemas[s.id] = s
-            elif op == OP_CHANNEL:
-                c = _parse_channel(body)
-                self.channels[c.id] = c
-            elif op == OP_CHUNK_INDEX:
-                st, en, cstart, clen = struct.unpack_from('<QQQQ', body, 0)
-                (mlen,) = struct.unpack_from('<I', body, 32)
-                offs = tuple(struct.unpack_from('<HQ', body, 36 + 10 * i)
-                             for i in range(mlen // 10))
-                (ilen,) = struct.unpack_from('<Q', body, 36 + mlen)
-                if cstart + clen > self.size:
-                    raise self._err(f'corrupt MCAP: chunk at byte {cstart} runs past the end')
-                self.chunks.append(ChunkInfo(cstart, clen, st, en, offs, ilen))
-            elif op == OP_STATISTICS:
-                stats = body
-            pos += 9 + n
-        if stats is not None:
-            (count,) = struct.unpack_from('<Q', stats, 0)
-            st, en = struct.unpack_from('<QQ', stats, 26)
-            (mlen,) = struct.unpack_from('<I', stats, 42)
-            for i in range(mlen // 10):
-                cid, cnt = struct.unpack_from('<HQ', stats, 46 + 10 * i)
-                self.channel_counts[cid] = cnt
-            self.message_start_time, self.message_end_time = st, en
-            self._counted = True
-        if not self.chunks and self._data_start < summary_start - 13:
-            # unchunked data section, or a summary without chunk indexes: scan it
-            self._scan(summary_start)
-        self.finalised = True
+        end = footer.summary_start
+        bad = [ci for ci in summary.chunk_indexes
+               if not 0 < ci.chunk_start_offset < ci.chunk_start_offset + ci.chunk_length <= end]
+        if bad or not summary.chunk_indexes:
+            if bad:
+                self._warn(f'the summary\'s chunk index points outside the data section (to '
+                           f'byte {bad[0].chunk_start_offset}); reading the data section '
+                           'instead')
+            return False
+        self.has_summary = True
+        self.schemas.update(summary.schemas)
+        self.channels.update(summary.channels)
+        self.statistics = summary.statistics
+        self.chunks = [ChunkRef(self.index, i, ci.chunk_start_offset, ci.message_start_time,
+                                ci.message_end_time,
+                                frozenset(ci.message_index_offsets) if ci.message_index_offsets
+                                and self.channels else None)
+                       for i, ci in enumerate(summary.chunk_indexes)]
+        try:
+            self._fh.seek(0)
+            for rec in SeekingReader(self._fh, record_size_limit=RECORD_LIMIT).iter_metadata():
+                self.metadata[rec.name] = dict(rec.metadata)
+        except (McapError, struct.error, ValueError, UnicodeDecodeError, StopIteration):
+            self._warn('unreadable MCAP metadata records; ignored')
         return True
 
-    def _scan(self, stop: int | None = None) -> None:
-        """Walk the data section's records (no summary, or an incomplete one)."""
-        end = self.size if stop is None else stop
-        pos = self._data_start
-        self.chunks = []
-        self._fh.seek(pos)
-        unchunked = False
-        while pos < end:
-            if pos + 9 > end:
-                raise self._err(f'truncated MCAP: record header cut off at byte {pos}')
-            op, n = struct.unpack('<BQ', self._pread(pos, 9))
-            if pos + 9 + n > end:
-                raise self._err(f'truncated MCAP: record (opcode 0x{op:02x}) at byte {pos} '
-                                f'needs {n} bytes, the file ends at byte {end}')
-            if op == OP_CHUNK:
-                st, en = struct.unpack('<QQ', self._pread(pos + 9, 16))
-                self.chunks.append(ChunkInfo(pos, 9 + n, st, en))
-            elif op in (OP_SCHEMA, OP_CHANNEL):
-                body = self._pread(pos + 9, n)
-                self._register(op, body)
-            elif op == OP_MESSAGE:
-                unchunked = True
-            elif op == OP_METADATA:
-                body = self._pread(pos + 9, n)
-                name, p = _read_str(body, 0)
-                self.metadata[name], _ = _read_map(body, p)
-            elif op == OP_DATA_END:
+    def _scan(self) -> None:
+        """Read the records from the start (no usable summary)."""
+        self._fh.seek(0)
+        records = StreamReader(self._fh, emit_chunks=True, validate_crcs=True,
+                               record_size_limit=RECORD_LIMIT).records
+        loose: list[Message] = []
+        order = 0
+        while True:
+            pos = self._fh.tell()
+            try:
+                rec = next(records)
+            except StopIteration:
                 break
-            elif op == 0 or op > 0x0F and op < 0x80:
-                raise self._err(f'corrupt MCAP: unknown opcode 0x{op:02x} at byte {pos}')
-            pos += 9 + n
-        if unchunked:
-            self.chunks.append(ChunkInfo(self._data_start, pos - self._data_start, 0, 0))
-            self._unchunked_span = (self._data_start, pos)
+            except CRCValidationError as err:
+                raise self._err(f'corrupt MCAP: data section CRC mismatch (Data End says '
+                                f'{err.expected:#010x}, the data give {err.actual:#010x})'
+                                ) from err
+            except (EndOfFile, struct.error):
+                if pos < self.size:
+                    self.truncated_at = pos
+                    self._warn(f'truncated MCAP: the record at byte {pos} is cut off by the '
+                               f'end of the file (byte {self.size}); read up to there')
+                elif not self.complete:
+                    self._warn('not finalised (no MCAP footer: the recorder did not stop '
+                               'cleanly); read every complete chunk')
+                break
+            except RecordLengthLimitExceeded as err:
+                raise self._err(f'corrupt MCAP: record at byte {pos}: {err}') from err
+            except (McapError, ValueError, UnicodeDecodeError) as err:
+                raise self._err(f'corrupt MCAP: record at byte {pos}: {_short(str(err))}'
+                                ) from err
+            if isinstance(rec, Chunk):
+                self.chunks.append(ChunkRef(self.index, order, pos, rec.message_start_time,
+                                            rec.message_end_time))
+                order += 1
+            elif isinstance(rec, Schema):
+                self.schemas.setdefault(rec.id, rec)
+            elif isinstance(rec, Channel):
+                self.channels.setdefault(rec.id, rec)
+            elif isinstance(rec, Message):
+                loose.append(rec)
+                if len(loose) >= LOOSE_BATCH:
+                    self._add_loose(loose)
+                    loose = []
+            elif isinstance(rec, Metadata):
+                self.metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Statistics):
+                self.statistics = rec
+            elif isinstance(rec, Footer):
+                self.complete = True
+            elif isinstance(rec, DataEnd):
+                pass
+        self._add_loose(loose)
 
-    def _register(self, op: int, body) -> None:
-        if op == OP_SCHEMA:
-            s = _parse_schema(body)
-            self.schemas.setdefault(s.id, s)
-        else:
-            c = _parse_channel(body)
-            self.channels.setdefault(c.id, c)
+    def _add_loose(self, msgs: list[Message]) -> None:
+        if not msgs:
+            return
+        sizes = np.array([len(m.data) for m in msgs], dtype=np.int64)
+        offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        arrays = _sorted(MessageArrays(
+            b''.join(m.data for m in msgs),
+            np.array([m.channel_id for m in msgs], dtype=np.uint16),
+            np.array([m.sequence for m in msgs], dtype=np.uint32),
+            np.array([m.log_time for m in msgs], dtype=np.uint64).astype(np.int64),
+            np.array([m.publish_time for m in msgs], dtype=np.uint64).astype(np.int64),
+            offsets, sizes))
+        k = len(self.loose)
+        self.loose.append(arrays)
+        ref = ChunkRef(self.index, -1 - k, -1, int(arrays.log_time[0]),
+                       int(arrays.log_time.max()))
+        self.chunks.append(ref)
+        st = self._stats[ref.order] = _Stats()
+        st.add(arrays)
+
+    def _channels_incomplete(self) -> bool:
+        if any(ref.offset >= 0 for ref in self.chunks) and not self.has_summary:
+            return True   # read from the start: channels may be inside the chunks only
+        if not self.channels:
+            return any(ref.offset >= 0 for ref in self.chunks)
+        return any(ref.channels is not None and not ref.channels <= self.channels.keys()
+                   for ref in self.chunks)
 
     # -- chunks ------------------------------------------------------------------------------
-    def chunk_data(self, chunk: ChunkInfo) -> bytes:
-        """The uncompressed records of a chunk (CRC checked)."""
-        if getattr(self, '_unchunked_span', None) == (chunk.start, chunk.start + chunk.length):
-            return self._pread(chunk.start, chunk.length)
-        rec = self._pread(chunk.start, chunk.length)
-        if rec[0] != OP_CHUNK:
-            raise self._err(f'corrupt MCAP: no Chunk record at byte {chunk.start}')
+    def chunk_bytes(self, ref: ChunkRef) -> bytes:
+        """The uncompressed records of a chunk (its CRC checked by the library)."""
+        where = f'chunk at byte {ref.offset}'
         try:
-            _, _, usize, crc = struct.unpack_from('<QQQI', rec, 9)
-            comp, pos = _read_str(rec, 37)
-            (clen,) = struct.unpack_from('<Q', rec, pos)
-        except (struct.error, ValueError, UnicodeDecodeError) as err:
-            raise self._err(f'corrupt MCAP: bad Chunk record at byte {chunk.start}') from err
-        data = rec[pos + 8:pos + 8 + clen]
-        if len(data) != clen:
-            raise self._err(f'corrupt MCAP: chunk at byte {chunk.start} is cut off')
+            rec = next(self._records(ref.offset, emit_chunks=True))
+        except (EndOfFile, struct.error, StopIteration) as err:
+            raise self._err(f'truncated MCAP: {where} runs past the end of the file (byte '
+                            f'{self.size})') from err
+        except (McapError, ValueError, UnicodeDecodeError) as err:
+            raise self._err(f'corrupt MCAP: {where}: {_short(str(err))}') from err
+        if not isinstance(rec, Chunk):
+            raise self._err(f'corrupt MCAP: no Chunk record at byte {ref.offset}')
+        if rec.compression not in ('', 'zstd', 'lz4'):
+            raise self._err(f'{where}: unsupported compression {_short(rec.compression)!r}')
+        if rec.uncompressed_size > RECORD_LIMIT:
+            raise self._err(f'corrupt MCAP: {where} claims {rec.uncompressed_size} bytes')
         try:
-            if comp == '':
-                raw = data
-            elif comp == 'zstd':
-                import zstandard
-                raw = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
-            elif comp == 'lz4':
-                import lz4.frame
-                raw = lz4.frame.decompress(data)
-            else:
-                raise self._err(f'chunk at byte {chunk.start}: unsupported compression {comp!r}')
-        except BagFormatError:
-            raise
-        except Exception as err:  # zstd / lz4 raise their own error types
-            raise self._err(f'corrupt MCAP: chunk at byte {chunk.start} does not decompress '
-                            f'({comp}): {err}') from err
-        if len(raw) != usize:
-            raise self._err(f'corrupt MCAP: chunk at byte {chunk.start} holds {len(raw)} bytes, '
-                            f'its header says {usize}')
-        if crc and zlib.crc32(raw) != crc:
-            raise self._err(f'corrupt MCAP: chunk at byte {chunk.start}: CRC mismatch')
+            stream, n = get_chunk_data_stream(rec, validate_crc=True)
+            raw = stream.read(n) if n else b''
+        except CRCValidationError as err:
+            raise self._err(f'corrupt MCAP: {where}: CRC mismatch') from err
+        except UnsupportedCompressionError as err:
+            raise self._err(f'{where}: {err}') from err
+        except Exception as err:  # zstd and lz4 raise their own error types
+            raise self._err(f'corrupt MCAP: {where} does not decompress '
+                            f'({rec.compression or "none"}): {_short(str(err))}') from err
+        if len(raw) != rec.uncompressed_size:
+            raise self._err(f'corrupt MCAP: {where} holds {len(raw)} bytes, its record says '
+                            f'{rec.uncompressed_size}')
         return raw
 
-    def _walk(self, raw: bytes, where: int, channels: set | None) -> MessageArrays:
-        """Walk a chunk's records; register schemas and channels; collect messages."""
-        cols = ([], [], [], [], [], [])
-        pos = 0
+    def read_chunk(self, ref: ChunkRef) -> MessageArrays:
+        """The messages of a chunk in log-time order (file channel ids); registers the
+        schemas and channels found inside it."""
+        if ref.offset < 0:
+            return self.loose[-1 - ref.order]
+        raw = self.chunk_bytes(ref)
+        arrays = _sorted(self._messages(raw, ref.offset))
+        if ref.order not in self._stats:
+            st = self._stats[ref.order] = _Stats()
+            st.add(arrays)
+        return arrays
+
+    def _register(self, op: int, body: bytes, where: int) -> None:
+        try:
+            stream = ReadDataStream(io.BytesIO(body))
+            if op == Opcode.SCHEMA:
+                s = Schema.read(stream)
+                self.schemas.setdefault(s.id, s)
+            else:
+                c = Channel.read(stream)
+                self.channels.setdefault(c.id, c)
+        except (McapError, struct.error, ValueError, UnicodeDecodeError) as err:
+            raise self._err(f'corrupt MCAP: bad {Opcode(op).name.title()} record in the chunk '
+                            f'at byte {where}') from err
+
+    def _messages(self, raw: bytes, where: int) -> MessageArrays:
+        """Find the Message records of a decompressed chunk and read their heads."""
         end = len(raw)
-        unpack = struct.unpack_from
+        buf = np.frombuffer(raw, dtype=np.uint8)
+        singles: list[int] = []
+        block = None
+        pos = 0
+        tried = False
+        message, schema, channel = int(Opcode.MESSAGE), int(Opcode.SCHEMA), int(Opcode.CHANNEL)
         while pos < end:
-            if pos + 9 > end:
-                raise self._err(f'corrupt MCAP: record cut off in chunk at byte {where}')
-            op, n = unpack('<BQ', raw, pos)
-            if pos + 9 + n > end:
+            if pos + _FRAME > end:
+                raise self._err(f'corrupt MCAP: record cut off inside the chunk at byte {where}')
+            op = raw[pos]
+            (n,) = _U64.unpack_from(raw, pos + 1)
+            nxt = pos + _FRAME + n
+            if nxt > end:
                 raise self._err(f'corrupt MCAP: record at offset {pos} of the chunk at byte '
                                 f'{where} runs past the chunk')
-            if op == OP_MESSAGE:
-                cid, seq, log, pub = unpack('<HIQQ', raw, pos + 9)
-                if channels is None or cid in channels:
-                    cols[0].append(cid)
-                    cols[1].append(seq)
-                    cols[2].append(log)
-                    cols[3].append(pub)
-                    cols[4].append(pos + 31)
-                    cols[5].append(n - 22)
-            elif op in (OP_SCHEMA, OP_CHANNEL):
-                self._register(op, memoryview(raw)[pos + 9:pos + 9 + n])
-            pos += 9 + n
-        return MessageArrays(raw, np.array(cols[0], dtype=np.uint16),
-                             np.array(cols[1], dtype=np.uint32),
-                             np.array(cols[2], dtype=np.uint64).astype(np.int64),
-                             np.array(cols[3], dtype=np.uint64).astype(np.int64),
-                             np.array(cols[4], dtype=np.int64), np.array(cols[5], dtype=np.int64))
-
-    def _indexed(self, raw: bytes, chunk: ChunkInfo, channels: set | None
-                 ) -> MessageArrays | None:
-        """Messages through the chunk's message indexes (None if absent or inconsistent)."""
-        if not chunk.index_length or not chunk.index_offsets:
-            return None
-        base = chunk.start + chunk.length
-        block = self._pread(base, chunk.index_length)
-        offs = []
-        cids = []
-        for cid, off in chunk.index_offsets:
-            if channels is not None and cid not in channels:
-                continue
-            p = off - base
-            if p < 0 or p + 15 > len(block) or block[p] != OP_MESSAGE_INDEX:
-                return None
-            (n,) = struct.unpack_from('<Q', block, p + 1)
-            c2, nbytes = struct.unpack_from('<HI', block, p + 9)
-            if c2 != cid or nbytes % 16 or p + 15 + nbytes > len(block):
-                return None
-            pairs = np.frombuffer(block, dtype='<u8', count=nbytes // 8, offset=p + 15)
-            offs.append(pairs[1::2].astype(np.int64))
-            cids.append(np.full(nbytes // 16, cid, dtype=np.uint16))
-        if not offs:
+            if op == message:
+                if n < _MESSAGE_HEAD.itemsize - _FRAME:
+                    raise self._err(f'corrupt MCAP: short Message record in the chunk at byte '
+                                    f'{where}')
+                if not tried:
+                    tried = True
+                    stride = _FRAME + n
+                    if (end - pos) % stride == 0:
+                        k = (end - pos) // stride
+                        view = np.lib.stride_tricks.as_strided(
+                            buf[pos:], shape=(k, _MESSAGE_HEAD.itemsize), strides=(stride, 1))
+                        heads = view.copy().view(_MESSAGE_HEAD).ravel()
+                        if np.all(heads['op'] == message) and np.all(heads['len'] == n):
+                            block = (pos, stride, heads)
+                            break
+                singles.append(pos)
+            elif op == schema or op == channel:
+                self._register(op, raw[pos + _FRAME:nxt], where)
+            pos = nxt
+        if block is not None:
+            first, stride, heads = block
+            start = np.arange(first, end, stride, dtype=np.int64)
+            if singles:
+                pre = np.asarray(singles, dtype=np.int64)
+                heads = np.concatenate([buf[pre[:, None] + np.arange(_MESSAGE_HEAD.itemsize)]
+                                        .copy().view(_MESSAGE_HEAD).ravel(), heads])
+                start = np.concatenate([pre, start])
+        elif singles:
+            start = np.asarray(singles, dtype=np.int64)
+            heads = buf[start[:, None] + np.arange(_MESSAGE_HEAD.itemsize)].copy().view(
+                _MESSAGE_HEAD).ravel()
+        else:
             return _empty_arrays(raw)
-        o = np.concatenate(offs)
-        order = np.argsort(o, kind='stable')
-        o = o[order]
-        if len(o) == 0:
-            return _empty_arrays(raw)
-        if o[0] < 0 or o[-1] + 31 > len(raw):
-            return None
-        buf = np.frombuffer(raw, dtype=np.uint8)
-        heads = buf[o[:, None] + np.arange(31)].copy().view(_HEADER_FIELDS).ravel()
-        cid = np.concatenate(cids)[order]
-        size = heads['len'].astype(np.int64) - 22
-        if (np.any(heads['op'] != OP_MESSAGE) or np.any(heads['channel'] != cid)
-                or np.any(size < 0) or np.any(o + 31 + size > len(raw))
-                or np.any(o[1:] < o[:-1] + 31 + size[:-1])):
-            return None
-        return MessageArrays(raw, cid, heads['seq'].copy(), heads['log'].astype(np.int64),
-                             heads['pub'].astype(np.int64), o + 31, size)
+        size = heads['len'].astype(np.int64) - (_MESSAGE_HEAD.itemsize - _FRAME)
+        return MessageArrays(raw, heads['channel'].copy(), heads['seq'].copy(),
+                             heads['log'].astype(np.int64), heads['pub'].astype(np.int64),
+                             start + _MESSAGE_HEAD.itemsize, size)
 
-    def iter_chunks(self, channels: Sequence[int] | None = None
-                    ) -> Iterator[MessageArrays]:
-        """Messages chunk by chunk (chunks in time order, messages in file order)."""
-        want = None if channels is None else set(int(c) for c in channels)
-        for chunk in sorted(self.chunks, key=lambda c: (c.message_start_time, c.start)):
-            if (want is not None and chunk.index_offsets
-                    and not any(cid in want for cid, _ in chunk.index_offsets)):
-                continue
-            raw = self.chunk_data(chunk)
-            arrays = None
-            if self.channels:
-                arrays = self._indexed(raw, chunk, want)
-            if arrays is None:
-                arrays = self._walk(raw, chunk.start, want)
-            yield arrays
-
-    def message_counts(self) -> dict[int, int]:
-        """Messages per channel (from the statistics, else by reading every chunk)."""
-        if not self._counted:
-            counts = {cid: 0 for cid in self.channels}
-            start, end = _U64_MAX, 0
-            for arrays in self.iter_chunks():
-                for cid, n in zip(*np.unique(arrays.channel, return_counts=True)):
-                    counts[int(cid)] = counts.get(int(cid), 0) + int(n)
-                if len(arrays):
-                    start = min(start, int(arrays.log_time.min()))
-                    end = max(end, int(arrays.log_time.max()))
-            self.channel_counts = counts
-            self.message_start_time, self.message_end_time = (start, end) if end else (0, 0)
-            self._counted = True
-        return dict(self.channel_counts)
+    def stats(self) -> _Stats:
+        """Messages per channel and the time range, from every message of the file."""
+        for ref in self.chunks:
+            if ref.order not in self._stats:
+                self.read_chunk(ref)
+        total = _Stats()
+        for st in self._stats.values():
+            for cid, n in st.counts.items():
+                total.counts[cid] = total.counts.get(cid, 0) + n
+            for t in (st.start, st.end):
+                if t is not None:
+                    total.start = t if total.start is None else min(total.start, t)
+                    total.end = t if total.end is None else max(total.end, t)
+        return total
 
 
 @dataclass
 class TopicInfo:
-    """A topic of a bag as :class:`BagReader` sees it."""
+    """A topic of a bag as :class:`BagReader` sees it (``message_count`` from the messages)."""
 
     name: str
     type: str
@@ -477,15 +545,60 @@ class TopicInfo:
     serialization_format: str
     offered_qos_profiles: list = field(default_factory=list)
     type_description_hash: str = ''
+    id: int = 0
+
+    @property
+    def is_service_event(self) -> bool:
+        """A service's event topic, as rosbag2 tells them: ``.../_service_event`` of a type
+        ``pkg/srv/Name_Event``."""
+        return is_service_event(self.name, self.type)
+
+
+def is_service_event(topic: str, type_name: str) -> bool:
+    return (len(topic) > len(SERVICE_EVENT_SUFFIX) and topic.endswith(SERVICE_EVENT_SUFFIX)
+            and len(type_name) > len('_Event') and '/srv/' in type_name
+            and type_name.endswith('_Event'))
+
+
+def _absolute(name: str) -> str:
+    return name if name.startswith('/') else '/' + name
+
+
+def bag_files(path: Path, metadata: layout.BagMetadata) -> tuple[list[Path], list[str]]:
+    """The files ``metadata.yaml`` lists, resolved as rosbag2 resolves them (relative to the
+    bag directory; version 3 and older: relative to its parent, the names include the bag
+    directory). A file listed twice is read once (with a warning); a path outside the bag
+    directory is refused."""
+    base = path.parent if metadata.version < 4 else path
+    root = os.path.realpath(path)
+    out: list[Path] = []
+    seen: set[str] = set()
+    warnings = []
+    for name in metadata.relative_file_paths:
+        p = Path(name)
+        where = f'{path / layout.METADATA_NAME}: file {_short(name)!r}'
+        if p.is_absolute():
+            raise BagFormatError(f'{where}: an absolute path (only files of the bag directory '
+                                 'are read)')
+        real = os.path.realpath(base / p)
+        if not real.startswith(root.rstrip(os.sep) + os.sep):
+            raise BagFormatError(f'{where}: outside the bag directory {path}')
+        if real in seen:
+            warnings.append(f'{where}: listed twice; read once')
+            continue
+        seen.add(real)
+        out.append(base / p)
+    return out, warnings
 
 
 class BagReader:
     """A rosbag2 bag (see the module docstring). Raises :class:`BagNotFoundError` or
-    :class:`BagFormatError`."""
+    :class:`BagFormatError`. :attr:`warnings` holds one line per damage stepped over."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
         self.metadata: layout.BagMetadata | None = None
+        self.warnings: list[str] = []
         if not self.path.exists():
             raise BagNotFoundError(f'{self.path}: no such bag (no file or directory)')
         if self.path.is_dir():
@@ -493,9 +606,12 @@ class BagReader:
                 self.metadata = layout.read_metadata(self.path)
                 if self.metadata.storage_identifier not in ('mcap', ''):
                     raise BagFormatError(
-                        f'{self.path}: storage {self.metadata.storage_identifier!r} is not '
-                        'supported (only mcap)')
-                files = [self.path / p for p in self.metadata.relative_file_paths]
+                        f'{self.path}: storage {_short(self.metadata.storage_identifier)!r} is '
+                        'not supported (only mcap)')
+                files, warn = bag_files(self.path, self.metadata)
+                self.warnings += warn
+                if not files:
+                    raise BagFormatError(f'{self.path / layout.METADATA_NAME}: lists no files')
             else:
                 files = sorted(self.path.glob('*.mcap'))
                 if not files:
@@ -507,14 +623,17 @@ class BagReader:
             if not f.is_file():
                 raise BagNotFoundError(f'{f}: no such file (listed in '
                                        f'{self.path / layout.METADATA_NAME})')
-        self.files: list[McapReader] = []
+        self.files: list[McapFile] = []
         try:
-            for f in files:
-                self.files.append(McapReader(f))
+            for i, f in enumerate(files):
+                mf = McapFile(f, i)
+                self.files.append(mf)
+                self.warnings += mf.warnings
         except Exception:
             self.close()
             raise
-        self.topics = self._topics()
+        self._build_topics()
+        self._counted = False
 
     def close(self) -> None:
         for f in self.files:
@@ -530,66 +649,204 @@ class BagReader:
     def finalised(self) -> bool:
         return all(f.finalised for f in self.files)
 
-    def _topics(self) -> dict[str, TopicInfo]:
+    # -- topics ------------------------------------------------------------------------------
+    def _build_topics(self) -> None:
         meta = {t.name: t for t in self.metadata.topics} if self.metadata else {}
-        out: dict[str, TopicInfo] = {}
+        self._all: dict[str, TopicInfo] = {}
+        for name, m in meta.items():
+            self._all[name] = TopicInfo(name, m.type, 0, m.serialization_format,
+                                        m.offered_qos_profiles, m.type_description_hash)
+        self._luts: list[np.ndarray] = []
+        present = set()
         for f in self.files:
-            counts = f.message_counts()
+            lut = np.full(65536, _NO_TOPIC, dtype=np.uint16)
             for cid, ch in sorted(f.channels.items()):
-                schema = f.schemas.get(ch.schema_id)
-                type_name = schema.name if schema else ''
-                info = out.get(ch.topic)
+                info = self._all.get(ch.topic)
                 if info is None:
-                    m = meta.get(ch.topic)
-                    qos = m.offered_qos_profiles if m else _channel_qos(ch)
-                    info = out[ch.topic] = TopicInfo(
-                        ch.topic, m.type if m else type_name, 0, ch.message_encoding, qos,
-                        (m.type_description_hash if m else ch.metadata.get('topic_type_hash',
-                                                                            '')))
-                info.message_count += counts.get(cid, 0)
-        return out
+                    schema = f.schemas.get(ch.schema_id)
+                    info = self._all[ch.topic] = TopicInfo(
+                        ch.topic, schema.name if schema else '', 0, ch.message_encoding,
+                        _channel_qos(ch), ch.metadata.get('topic_type_hash', ''))
+                present.add(ch.topic)
+                lut[cid] = list(self._all).index(ch.topic)
+            self._luts.append(lut)
+        for k, info in enumerate(self._all.values()):
+            info.id = k
+        self.topic_names = list(self._all)
+        self._by_key = {_absolute(n): n for n in self._all}
+
+    def _count(self) -> None:
+        if self._counted:
+            return
+        for info in self._all.values():
+            info.message_count = 0
+        self.start_ns = self.end_ns = None
+        for f, lut in zip(self.files, self._luts):
+            st = f.stats()
+            for cid, n in st.counts.items():
+                tid = int(lut[cid])
+                if tid == _NO_TOPIC:
+                    raise f._err(f'corrupt MCAP: {n} message(s) on channel {cid}, which no '
+                                 'Channel record defines')
+                self._all[self.topic_names[tid]].message_count += n
+            for t in (st.start, st.end):
+                if t is not None:
+                    self.start_ns = t if self.start_ns is None else min(self.start_ns, t)
+                    self.end_ns = t if self.end_ns is None else max(self.end_ns, t)
+        self._counted = True
+
+    def declared_topics(self) -> dict[str, TopicInfo]:
+        """The topics without the service-event topics, without reading the messages
+        (``message_count`` is filled only once :attr:`topics` was asked for)."""
+        return {n: t for n, t in self._all.items() if not t.is_service_event}
+
+    @property
+    def all_topics(self) -> dict[str, TopicInfo]:
+        """Every topic, service-event topics included, with counts from the messages."""
+        self._count()
+        return dict(self._all)
+
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        """The topics without the service-event topics, with counts from the messages."""
+        return {n: t for n, t in self.all_topics.items() if not t.is_service_event}
+
+    @property
+    def services(self) -> dict[str, TopicInfo]:
+        """The service-event topics."""
+        return {n: t for n, t in self.all_topics.items() if t.is_service_event}
+
+    def time_range(self) -> tuple[int, int]:
+        """(first, last) log time of all messages, ns ((0, 0) for none)."""
+        self._count()
+        if self.start_ns is None:
+            return 0, 0
+        return self.start_ns, self.end_ns
+
+    def expected_count(self, name: str) -> int:
+        """The count of a topic from ``metadata.yaml`` or the MCAP statistics, without reading
+        the messages (for a progress bar; 0 when unknown)."""
+        info = self._all[self.topic(name).name]
+        if self.metadata:
+            for t in self.metadata.topics:
+                if t.name == info.name:
+                    return t.message_count
+        total = 0
+        for f, lut in zip(self.files, self._luts):
+            if f.statistics:
+                total += sum(n for cid, n in f.statistics.channel_message_counts.items()
+                             if cid < 65536 and int(lut[cid]) == info.id)
+        return total
 
     def topic(self, name: str, type_name: str | None = None) -> TopicInfo:
-        """The topic ``name`` (a leading ``/`` is optional); checks its type if given."""
-        if not name.startswith('/'):
-            name = '/' + name
-        info = self.topics.get(name)
-        if info is None:
+        """The topic ``name``; ``/x`` and ``x`` name the same topic whichever way it was
+        recorded. Checks its type if given."""
+        key = self._by_key.get(_absolute(name))
+        if key is None:
             have = ', '.join(f'{t.name} ({t.type}, {t.message_count})'
                              for t in self.topics.values()) or 'none'
-            raise TopicError(f'{self.path}: no topic {name} in the bag; its topics: {have}')
+            raise TopicError(f'{self.path}: no topic {_absolute(_short(name))} in the bag; its '
+                             f'topics: {_short(have, 1000)}')
+        info = self._all[key]
         if type_name is not None and info.type != type_name:
-            raise TopicError(f'{self.path}: topic {name} has type {info.type}, expected '
+            raise TopicError(f'{self.path}: topic {info.name} has type {info.type}, expected '
                              f'{type_name}')
         return info
 
+    # -- messages ----------------------------------------------------------------------------
+    def _load(self, ref: ChunkRef) -> MessageArrays:
+        f = self.files[ref.file]
+        arrays = f.read_chunk(ref)
+        if not len(arrays):
+            return arrays
+        lut = self._luts[ref.file]
+        tid = lut[arrays.channel]
+        if np.any(tid == _NO_TOPIC):
+            # channels defined inside this very chunk: refresh the table once
+            self._build_topics()
+            self._counted = False
+            lut = self._luts[ref.file]
+            tid = lut[arrays.channel]
+            if np.any(tid == _NO_TOPIC):
+                cid = int(arrays.channel[np.flatnonzero(tid == _NO_TOPIC)[0]])
+                raise f._err(f'corrupt MCAP: a message on channel {cid}, which no Channel '
+                             'record defines')
+        return MessageArrays(arrays.buf, tid, arrays.sequence, arrays.log_time,
+                             arrays.publish_time, arrays.offset, arrays.size)
+
     def iter_chunks(self, topics: Sequence[str] | None = None
-                    ) -> Iterator[tuple[McapReader, MessageArrays]]:
-        """(file, messages of one chunk) for the given topics (all if None)."""
-        for f in self.files:
-            ids = None
-            if topics is not None:
-                ids = [cid for cid, ch in f.channels.items() if ch.topic in topics]
-                if not ids and f.finalised:
+                    ) -> Iterator[tuple[McapFile | None, MessageArrays]]:
+        """Batches of messages of the given topics (all if None) in log-time order across
+        files and chunks: ``(file, arrays)``, ``file`` None for a batch merged from several
+        files; ``arrays.channel`` holds topic ids (:attr:`topic_names`)."""
+        want = None
+        if topics is not None:
+            want = np.zeros(65536, dtype=bool)
+            for t in topics:
+                want[self.topic(t).id] = True
+        refs = []
+        for f, lut in zip(self.files, self._luts):
+            for ref in f.chunks:
+                if want is not None and ref.channels is not None and not any(
+                        want[lut[c]] for c in ref.channels if lut[c] != _NO_TOPIC):
                     continue
-            for arrays in f.iter_chunks(ids):
-                if ids is None and topics is not None:
-                    ids2 = [cid for cid, ch in f.channels.items() if ch.topic in topics]
-                    arrays = arrays.select(np.isin(arrays.channel, ids2))
-                yield f, arrays
+                refs.append(ref)
+        refs.sort(key=lambda r: (r.start, r.file, r.order))
+
+        def load(ref):
+            a = self._load(ref)
+            if want is not None and len(a):
+                mask = want[a.channel]
+                if not mask.all():
+                    a = a.select(mask)
+            return a
+
+        pending: list[MessageArrays] = []
+        i = 0
+        while i < len(refs) or pending:
+            if not pending:
+                a = load(refs[i])
+                i += 1
+                if len(a):
+                    pending.append(a)
+                continue
+            tmin = min(int(p.log_time[0]) for p in pending)
+            while i < len(refs) and refs[i].start <= tmin:
+                a = load(refs[i])
+                i += 1
+                if len(a):
+                    pending.append(a)
+                    tmin = min(tmin, int(a.log_time[0]))
+            horizon = refs[i].start if i < len(refs) else None
+            if horizon is None:
+                out, pending = pending, []
+            else:
+                out, rest = [], []
+                for p in pending:
+                    k = int(np.searchsorted(p.log_time, horizon, side='left'))
+                    if k == len(p):
+                        out.append(p)
+                    else:
+                        if k:
+                            out.append(p.select(slice(0, k)))
+                        rest.append(p.select(slice(k, None)))
+                pending = rest
+            if not out:
+                continue
+            src = self.files[refs[0].file] if len(self.files) == 1 else None
+            yield src, _concat(out)
 
     def iter_messages(self, topics: Sequence[str] | None = None
                       ) -> Iterator[tuple[str, int, int, bytes]]:
-        """(topic, log_time, publish_time, data) in log-time order within each chunk
-        (chunks taken in time order)."""
-        for f, arrays in self.iter_chunks(topics):
-            order = np.argsort(arrays.log_time, kind='stable')
-            names = {cid: ch.topic for cid, ch in f.channels.items()}
+        """(topic, log_time, publish_time, data) in log-time order across files and
+        chunks."""
+        names = self.topic_names
+        for _, arrays in self.iter_chunks(topics):
             buf = arrays.buf
-            for i in order:
-                o = int(arrays.offset[i])
-                yield (names[int(arrays.channel[i])], int(arrays.log_time[i]),
-                       int(arrays.publish_time[i]), buf[o:o + int(arrays.size[i])])
+            for cid, log, pub, o, n in zip(arrays.channel.tolist(), arrays.log_time.tolist(),
+                                           arrays.publish_time.tolist(),
+                                           arrays.offset.tolist(), arrays.size.tolist()):
+                yield names[cid], log, pub, buf[o:o + n]
 
 
 def _channel_qos(ch: Channel) -> list:
@@ -597,6 +854,6 @@ def _channel_qos(ch: Channel) -> list:
     if not text:
         return []
     try:
-        return layout.parse_qos(yaml.safe_load(text), str(ch.topic))
-    except (yaml.YAMLError, BagFormatError):
+        return layout.parse_qos(safe_yaml.loads(text, f'channel {ch.topic}'), str(ch.topic))
+    except (safe_yaml.YamlError, BagFormatError):
         return []

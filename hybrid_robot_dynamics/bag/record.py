@@ -8,6 +8,14 @@ receive time (system clock), publish time the publisher's source timestamp. A ti
 pending chunk every ``flush_interval_s`` (default 0.5 s) and rewrites ``metadata.yaml``, so a
 SIGKILL loses at most that much and leaves a readable bag; SIGINT or SIGTERM stops cleanly with
 the file finalised.
+
+The MCAP file is written by the ``mcap`` library's writer; the timer calls its ``flush()``.
+When a write fails (a full disk), recording stops: the file is cut back to its last complete
+record, so every complete chunk stays readable by ``info`` and ``process``; ``metadata.yaml``
+is written for what the file holds if there is room; and one line naming the file is the
+error (exit status 2). Message types are the ones the graph reports, resolved only through
+the ament index (:mod:`..msgtypes`); a refused type stops the recording with one line naming
+it.
 """
 
 from __future__ import annotations
@@ -19,7 +27,8 @@ from typing import Sequence, TextIO
 
 from .. import msgtypes as msgdefs
 from . import layout
-from .writer import BagWriter
+from .errors import BagError
+from .writer import BagWriter, BagWriteError
 
 SUBSCRIPTION_DEPTH = 1000
 """Queue depth of the recorder's subscriptions (room for scheduling hiccups at kHz rates)."""
@@ -43,6 +52,16 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
     wanted = [_absolute(t) for t in topics]
     writer = BagWriter(output, compression='' if compression == 'none' else compression)
     stop = {'flag': False}
+    failure: list = []
+
+    def flush() -> None:
+        if failure:
+            return
+        try:
+            writer.flush()
+        except (BagWriteError, OSError) as err:
+            failure.append(err)
+            stop['flag'] = True
 
     def on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
         stop['flag'] = True
@@ -81,7 +100,14 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
             def callback(data, info, handle=handle, first=first):
                 if stop['flag']:
                     return
-                writer.write(handle, now(), data, int(info.get('source_timestamp', 0)) or None)
+                try:
+                    writer.write(handle, now(), data,
+                                 int(info.get('source_timestamp', 0)) or None)
+                except (BagWriteError, OSError) as err:
+                    if not failure:
+                        failure.append(err)
+                    stop['flag'] = True
+                    return
                 count['n'] += 1
                 if first[0]:
                     first[0] = False
@@ -95,11 +121,17 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
         def discover() -> None:
             for name, types in node.get_topic_names_and_types():
                 if name in wanted and name not in subs and types:
-                    subscribe(name, msgdefs.normalize_type(types[0]))
+                    try:
+                        subscribe(name, msgdefs.normalize_type(types[0]))
+                    except msgdefs.MessageTypeError as err:
+                        if not failure:
+                            failure.append(err)
+                        stop['flag'] = True
+                        return
 
         discover()
         node.create_timer(DISCOVERY_PERIOD_S, discover)
-        node.create_timer(flush_interval_s, writer.flush)
+        node.create_timer(flush_interval_s, flush)
         start = time.monotonic()
         print(f'record: writing {output} (waiting for {", ".join(wanted)})', file=stderr,
               flush=True)
@@ -119,8 +151,35 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
             rclpy.try_shutdown()
             for s, h in old.items():
                 signal.signal(s, h)
-            path = writer.close()
+            if not failure:
+                try:
+                    path = writer.close()
+                except (BagWriteError, OSError) as err:
+                    failure.append(err)
+    if failure:
+        raise _failed(writer, failure[0])
     meta = layout.read_metadata(path)
     print(f'record: wrote {meta.message_count} messages on '
           f'{len(meta.topics)} topic(s) to {path}', file=stderr, flush=True)
     return 0
+
+
+def _failed(writer: BagWriter, err: Exception) -> BagError:
+    """The one-line error of a recording that stopped on ``err``, after keeping what the
+    file holds (complete chunks) and writing ``metadata.yaml`` for it if there is room."""
+    if isinstance(err, msgdefs.MessageTypeError):
+        try:
+            writer.close()
+        except (BagWriteError, OSError):
+            pass
+        return BagError(f'record: {err}; stopped, the bag {writer.bag_dir} holds what came '
+                        'before')
+    reason = str(err)
+    try:
+        meta = writer.salvage()
+        kept = (f'kept {meta.message_count} messages in complete chunks; wrote '
+                f'{writer.bag_dir / layout.METADATA_NAME}')
+    except (BagError, OSError) as err2:
+        kept = (f'kept the complete chunks; could not write {layout.METADATA_NAME} '
+                f'({getattr(err2, "strerror", None) or err2})')
+    return BagError(f'{reason}; recording stopped, {kept}')

@@ -1,211 +1,310 @@
-"""MCAP writer (``ros2`` profile) and the rosbag2 bag writer on top of it.
+"""Writing rosbag2 bags in MCAP storage (profile ``ros2``), as ``ros2 bag record -s mcap``
+writes them.
 
-:class:`McapWriter` writes the records of the MCAP specification itself, so that it can
-close a chunk whenever asked (``record`` does so on a timer: a killed recorder loses at most
-the chunk it was filling) and so that ``process`` can append whole blocks of Message records
-built with numpy. The file is the one ``rosbag2_storage_mcap`` writes: Header (profile
-``ros2``), zstd chunks holding Schema, Channel and Message records, a Message Index per channel
-after each chunk, a ``rosbag2`` Metadata record, Data End with the data-section CRC, then the
-summary (Schemas, Channels, Statistics, Chunk Indexes, Metadata Index), Summary Offsets and the
-Footer with the summary CRC.
+Two MCAP writers sit under :class:`BagWriter`:
 
-Each chunk with its message indexes goes to the file in one unbuffered ``write``, so an
-interrupted process leaves whole records behind.
+* :class:`StreamMcap` (the default; ``record`` uses it): the ``mcap`` library's
+  ``mcap.writer.Writer`` does all of it (records, chunks, compression, CRCs, message and chunk
+  indexes, statistics, summary). Its ``flush()`` closes the pending chunk, which ``record``
+  does on a timer, so a killed recorder loses at most that chunk.
+* :class:`BlockMcap` (``bulk=True``; ``process`` uses it): ``process`` packs millions of
+  Message records with numpy (:func:`message_block_dtype`) and hands them over a chunk at a
+  time (:meth:`BlockMcap.add_block`). Every other record (Header, Schema, Channel, Chunk, Chunk
+  Index, Metadata, Metadata Index, Statistics, Data End, Summary Offset, Footer) is built with
+  the library's record types (``mcap.records``). The exception is a chunk's Message Index
+  records, which are packed with numpy from the block's (log time, offset) pairs:
+  through the library's record type they cost a Python object per message. The chunk CRC is
+  the CRC-32 of the uncompressed records, as the format defines it; the summary is written
+  without a CRC (0: "not computed").
+
+Writes go straight to the file descriptor. A write that fails (a full disk) cuts the file back
+to the end of the last complete write, so the records before stay whole and readable, and
+raises :class:`BagWriteError` naming the file.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-import struct
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message,
+                          Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+from mcap.writer import MCAP0_MAGIC, CompressionType, IndexType, Writer
 
 from .. import msgtypes as msgdefs
 from . import layout
-from .errors import BagExistsError, BagError
-
-MAGIC = b'\x89MCAP0\r\n'
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 7, 8, 11, 12
-OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 13, 14, 15
+from .errors import BagError, BagExistsError
 
 DEFAULT_CHUNK_SIZE = 768 * 1024
-"""Bytes of records per chunk before it is closed (mcap's default)."""
+"""Bytes of records per chunk before it is closed (rosbag2's MCAP default)."""
 
 LIBRARY = 'hybrid_robot_dynamics.bag'
-
-MESSAGE_HEADER = struct.Struct('<BQHIQQ')
-"""opcode, record length, channel id, sequence, log time, publish time (31 bytes)."""
-
-
-def _str(s: str) -> bytes:
-    b = s.encode('utf-8')
-    return struct.pack('<I', len(b)) + b
+ZSTD_LEVEL = 1
+"""zstd level of :class:`BlockMcap` (fast; the library writer uses zstd's default)."""
 
 
-def _bytes(b: bytes) -> bytes:
-    return struct.pack('<I', len(b)) + b
-
-
-def _map(items: dict[str, str]) -> bytes:
-    body = b''.join(_str(k) + _str(v) for k, v in items.items())
-    return struct.pack('<I', len(body)) + body
-
-
-def _record(op: int, body: bytes) -> bytes:
-    return struct.pack('<BQ', op, len(body)) + body
+class BagWriteError(BagError):
+    """Writing a bag file failed (e.g. the disk is full); the file is cut back to its last
+    complete record."""
 
 
 def message_block_dtype(data_size: int) -> np.dtype:
-    """A packed structured dtype of one Message record with ``data_size`` bytes of data."""
+    """A packed structured dtype of one Message record with ``data_size`` bytes of data:
+    ``op`` (set it to :data:`MESSAGE_OPCODE`), ``len`` (``data_size + 22``), ``channel``,
+    ``seq``, ``log``, ``pub``, ``data``."""
     return np.dtype([('op', 'u1'), ('len', '<u8'), ('channel', '<u2'), ('seq', '<u4'),
                      ('log', '<u8'), ('pub', '<u8'), ('data', 'u1', (data_size,))])
 
 
-@dataclass
-class _Chunk:
-    buf: list = field(default_factory=list)
-    size: int = 0
-    start: int = 2 ** 64 - 1
-    end: int = 0
-    # channel -> (log times, offsets, blocks of log times, blocks of offsets)
-    index: dict = field(default_factory=dict)
+MESSAGE_OPCODE = int(Opcode.MESSAGE)
 
 
-class McapWriter:
-    """Write an MCAP file. Use :meth:`add_schema`, :meth:`add_channel`, then
-    :meth:`add_message` / :meth:`add_block`, :meth:`flush` to close the pending chunk, and
-    :meth:`close` to write the summary. Times are nanoseconds since the epoch."""
+class _Sink:
+    """An unbuffered, append-only file written with ``os.write``: each :meth:`write` is one
+    record group; a failed write cuts the file back to the end of the previous one."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self.pos = 0
+        self.failed: OSError | None = None
+
+    def write(self, data) -> int:
+        if self.failed is not None:
+            raise BagWriteError(f'{self.path}: cannot write: {self.failed.strerror}')
+        view = memoryview(data)
+        start = self.pos
+        try:
+            while view:
+                n = os.write(self.fd, view)
+                view = view[n:]
+                self.pos += n
+        except OSError as err:
+            self.failed = err
+            try:
+                os.ftruncate(self.fd, start)
+            except OSError:
+                pass
+            self.pos = start
+            raise BagWriteError(f'{self.path}: cannot write: {err.strerror or err}') from err
+        return len(data)
+
+    def tell(self) -> int:
+        return self.pos
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+class _Counts:
+    """Messages per channel and the time range of what was added."""
+
+    def __init__(self):
+        self.channel_counts: dict[int, int] = {}
+        self.message_count = 0
+        self.start_time = 2 ** 64 - 1
+        self.end_time = 0
+
+    def add(self, cid: int, n: int, lo: int, hi: int) -> None:
+        self.channel_counts[cid] = self.channel_counts.get(cid, 0) + n
+        self.message_count += n
+        self.start_time = min(self.start_time, lo)
+        self.end_time = max(self.end_time, hi)
+
+
+class StreamMcap(_Counts):
+    """An MCAP file written by ``mcap.writer.Writer`` (see the module docstring)."""
 
     def __init__(self, path: str | os.PathLike, *, profile: str = 'ros2',
                  compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
                  library: str = LIBRARY):
-        if compression not in ('zstd', 'lz4', ''):
+        super().__init__()
+        kinds = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                 '': CompressionType.NONE}
+        if compression not in kinds:
             raise BagError(f'unsupported chunk compression {compression!r}')
         self.path = Path(path)
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        self._pos = 0
-        self._crc = 0
         self.compression = compression
         self.chunk_size = chunk_size
+        self._sink = _Sink(self.path)
+        self._w = Writer(self._sink, chunk_size=chunk_size, compression=kinds[compression],
+                         index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
+                         use_chunking=True, use_statistics=True, use_summary_offsets=True,
+                         enable_crcs=True)
+        self._sequences: dict[int, int] = {}
+        self._pending = 0
+        self._closed = False
+        self._w.start(profile=profile, library=library)
+
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        return self._w.register_schema(name, encoding, data)
+
+    def add_channel(self, schema_id: int, topic: str, message_encoding: str,
+                    metadata: dict[str, str]) -> int:
+        cid = self._w.register_channel(topic, message_encoding, schema_id, dict(metadata))
+        self._sequences[cid] = 0
+        return cid
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes,
+                    publish_time: int | None = None) -> None:
+        seq = self._sequences[channel_id]
+        self._sequences[channel_id] = seq + 1
+        self._w.add_message(channel_id, log_time, data,
+                            log_time if publish_time is None else publish_time,
+                            seq & 0xFFFFFFFF)
+        self.add(channel_id, 1, log_time, log_time)
+        self._pending += 1
+
+    def add_block(self, *args, **kwargs) -> None:
+        raise BagError('add_block needs a bulk writer: BagWriter(..., bulk=True)')
+
+    def flush(self) -> bool:
+        """Close the pending chunk and write it; returns whether there was one."""
+        wrote = self._pending > 0
+        self._w.flush()
+        self._pending = 0
+        return wrote
+
+    def add_metadata(self, name: str, items: dict[str, str]) -> None:
+        self._w.add_metadata(name, dict(items))
+
+    def close(self) -> None:
+        if not self._closed:
+            self._w.finish()
+            self._closed = True
+            self._sink.close()
+
+    def abort(self) -> None:
+        self._closed = True
+        self._sink.close()
+
+
+@dataclass
+class _Pending:
+    parts: list
+    size: int = 0
+    start: int = 2 ** 64 - 1
+    end: int = 0
+    n: int = 0
+
+
+class BlockMcap(_Counts):
+    """An MCAP file written a chunk at a time from numpy-packed Message records (see the
+    module docstring). :meth:`add_message` also works, one message at a time."""
+
+    def __init__(self, path: str | os.PathLike, *, profile: str = 'ros2',
+                 compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 library: str = LIBRARY):
+        super().__init__()
         if compression == 'zstd':
             import zstandard
-            self._compress = zstandard.ZstdCompressor(level=1).compress
+            self._compress = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
         elif compression == 'lz4':
             import lz4.frame
             self._compress = lz4.frame.compress
-        else:
+        elif compression == '':
             self._compress = None
-        self.schemas: dict[int, bytes] = {}
-        self.channels: dict[int, bytes] = {}
-        self.channel_counts: dict[int, int] = {}
+        else:
+            raise BagError(f'unsupported chunk compression {compression!r}')
+        self.path = Path(path)
+        self.compression = compression
+        self.chunk_size = chunk_size
+        self._sink = _Sink(self.path)
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
         self.sequences: dict[int, int] = {}
-        self.chunk_indexes: list[bytes] = []
-        self.metadata_records: list[tuple[int, int, str]] = []
-        self.message_count = 0
-        self.start_time = 2 ** 64 - 1
-        self.end_time = 0
-        self._chunk = _Chunk()
+        self.chunk_indexes: list[ChunkIndex] = []
+        self.metadata_indexes: list[MetadataIndex] = []
+        self._chunk = self._new_chunk()
         self._closed = False
-        self._write(MAGIC + _record(OP_HEADER, _str(profile) + _str(library)))
+        self._sink.write(MCAP0_MAGIC + self._bytes(Header(profile, library)))
 
-    # -- low level ---------------------------------------------------------------------------
-    def _write(self, data: bytes, crc: bool = True) -> None:
-        view = memoryview(data)
-        while view:
-            n = os.write(self._fd, view)
-            view = view[n:]
-        self._pos += len(data)
-        if crc:
-            self._crc = zlib.crc32(data, self._crc)
+    @staticmethod
+    def _bytes(record) -> bytes:
+        rb = RecordBuilder()
+        record.write(rb)
+        return rb.end()
 
-    def _chunk_append(self, data: bytes) -> int:
+    @staticmethod
+    def _new_chunk() -> _Pending:
+        p = _Pending([])
+        p.index = {}  # channel -> ([log times], [offsets]) of blocks
+        return p
+
+    def _append(self, data: bytes) -> int:
         off = self._chunk.size
-        self._chunk.buf.append(data)
+        self._chunk.parts.append(data)
         self._chunk.size += len(data)
         return off
 
-    # -- schemas, channels -------------------------------------------------------------------
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         sid = len(self.schemas) + 1
-        rec = _record(OP_SCHEMA, struct.pack('<H', sid) + _str(name) + _str(encoding)
-                      + _bytes(data))
-        self.schemas[sid] = rec
-        self._chunk_append(rec)
+        self.schemas[sid] = Schema(id=sid, name=name, encoding=encoding, data=data)
+        self._append(self._bytes(self.schemas[sid]))
         return sid
 
     def add_channel(self, schema_id: int, topic: str, message_encoding: str,
                     metadata: dict[str, str]) -> int:
         cid = len(self.channels) + 1
-        rec = _record(OP_CHANNEL, struct.pack('<HH', cid, schema_id) + _str(topic)
-                      + _str(message_encoding) + _map(metadata))
-        self.channels[cid] = rec
-        self.channel_counts[cid] = 0
+        self.channels[cid] = Channel(id=cid, topic=topic, message_encoding=message_encoding,
+                                     metadata=dict(metadata), schema_id=schema_id)
         self.sequences[cid] = 0
-        self._chunk_append(rec)
+        self._append(self._bytes(self.channels[cid]))
         return cid
 
-    # -- messages ----------------------------------------------------------------------------
+    def _index(self, cid: int, times: np.ndarray, offsets: np.ndarray) -> None:
+        entry = self._chunk.index.setdefault(cid, ([], []))
+        entry[0].append(times)
+        entry[1].append(offsets)
+
     def add_message(self, channel_id: int, log_time: int, data: bytes,
                     publish_time: int | None = None) -> None:
-        """Append one message to the pending chunk (closing it when it is full)."""
         seq = self.sequences[channel_id]
         self.sequences[channel_id] = seq + 1
-        pub = log_time if publish_time is None else publish_time
-        head = MESSAGE_HEADER.pack(OP_MESSAGE, 22 + len(data), channel_id, seq & 0xFFFFFFFF,
-                                   log_time, pub)
-        ch = self._chunk
-        off = ch.size
-        ch.buf.append(head)
-        ch.buf.append(data)
-        ch.size += 31 + len(data)
-        entry = ch.index.get(channel_id)
-        if entry is None:
-            entry = ch.index[channel_id] = ([], [], [], [])
-        entry[0].append(log_time)
-        entry[1].append(off)
-        if log_time < ch.start:
-            ch.start = log_time
-        if log_time > ch.end:
-            ch.end = log_time
-        self.channel_counts[channel_id] += 1
-        self.message_count += 1
-        if ch.size >= self.chunk_size:
+        rec = Message(channel_id=channel_id, log_time=log_time, data=data,
+                      publish_time=log_time if publish_time is None else publish_time,
+                      sequence=seq & 0xFFFFFFFF)
+        off = self._append(self._bytes(rec))
+        self._index(channel_id, np.array([log_time], dtype=np.uint64),
+                    np.array([off], dtype=np.uint64))
+        self._note(channel_id, 1, log_time, log_time)
+        if self._chunk.size >= self.chunk_size:
             self.flush()
+
+    def _note(self, cid: int, n: int, lo: int, hi: int) -> None:
+        ch = self._chunk
+        ch.start, ch.end, ch.n = min(ch.start, lo), max(ch.end, hi), ch.n + n
+        self.add(cid, n, lo, hi)
 
     def add_block(self, block: np.ndarray, channels: np.ndarray, log_times: np.ndarray,
                   offsets: np.ndarray) -> None:
-        """Append a block of complete Message records built by the caller (e.g. rows of
+        """Append a block of complete Message records built by the caller (rows of
         :func:`message_block_dtype` arrays laid side by side): ``block`` is its bytes as a
-        uint8 array or structured array, ``channels``/``log_times``/``offsets`` (per message,
+        uint8 or structured array; ``channels``/``log_times``/``offsets`` (per message,
         offsets from the block's start) feed the message index. Sequence numbers in the
-        block are the caller's (use :meth:`next_sequences`). The block is not split: keep it
-        near :attr:`chunk_size`."""
-        data = block.tobytes()
-        base = self._chunk_append(data)
-        ch = self._chunk
+        block are the caller's (:meth:`next_sequences`). The block is not split: keep it near
+        :attr:`chunk_size`."""
+        base = self._append(block.tobytes())
         log_times = np.asarray(log_times, dtype=np.uint64)
         channels = np.asarray(channels)
         offsets = np.asarray(offsets, dtype=np.uint64) + np.uint64(base)
-        for cid in np.unique(channels):
+        for cid in np.unique(channels).tolist():
             sel = channels == cid
-            cid = int(cid)
-            entry = ch.index.get(cid)
-            if entry is None:
-                entry = ch.index[cid] = ([], [], [], [])
-            entry[2].append(log_times[sel])
-            entry[3].append(offsets[sel])
-            n = int(np.count_nonzero(sel))
-            self.channel_counts[cid] += n
-            self.message_count += n
-        if len(log_times):
-            ch.start = min(ch.start, int(log_times.min()))
-            ch.end = max(ch.end, int(log_times.max()))
-        if ch.size >= self.chunk_size:
+            t = log_times[sel]
+            self._index(cid, t, offsets[sel])
+            self._note(cid, len(t), int(t.min()), int(t.max()))
+        if self._chunk.size >= self.chunk_size:
             self.flush()
 
     def next_sequences(self, channel_id: int, n: int) -> np.ndarray:
@@ -216,104 +315,106 @@ class McapWriter:
 
     def flush(self) -> bool:
         """Close the pending chunk, if it holds anything, and write it with its message
-        indexes in one ``write``. Returns whether a chunk was written."""
+        indexes in one write. Returns whether a chunk was written."""
         ch = self._chunk
         if not ch.size:
             return False
-        self._chunk = _Chunk()
-        raw = b''.join(ch.buf)
-        crc = zlib.crc32(raw)
+        self._chunk = self._new_chunk()
+        raw = b''.join(ch.parts)
         comp = self._compress(raw) if self._compress else raw
-        start = ch.start if ch.index else 0
-        end = ch.end if ch.index else 0
-        body = (struct.pack('<QQQI', start, end, len(raw), crc) + _str(self.compression)
-                + struct.pack('<Q', len(comp)))
-        chunk_rec = struct.pack('<BQ', OP_CHUNK, len(body) + len(comp)) + body
-        chunk_start = self._pos
-        chunk_len = len(chunk_rec) + len(comp)
-        parts = [chunk_rec, comp]
-        idx_offsets = []
-        pos = chunk_start + chunk_len
+        start, end = (ch.start, ch.end) if ch.n else (0, 0)
+        chunk = Chunk(compression=self.compression, data=comp, message_start_time=start,
+                      message_end_time=end, uncompressed_crc=zlib.crc32(raw),
+                      uncompressed_size=len(raw))
+        chunk_rec = self._bytes(chunk)
+        chunk_start = self._sink.tell()
+        parts = [chunk_rec]
+        pos = chunk_start + len(chunk_rec)
+        offsets = {}
         for cid in sorted(ch.index):
-            times, offs, time_blocks, off_blocks = ch.index[cid]
-            t = np.concatenate([np.asarray(times, dtype=np.uint64)] + time_blocks)
-            o = np.concatenate([np.asarray(offs, dtype=np.uint64)] + off_blocks)
+            t = np.concatenate(ch.index[cid][0])
+            o = np.concatenate(ch.index[cid][1])
             order = np.lexsort((o, t))
-            pairs = np.empty((len(t), 2), dtype='<u8')
-            pairs[:, 0] = t[order]
-            pairs[:, 1] = o[order]
-            rec = _record(OP_MESSAGE_INDEX, struct.pack('<HI', cid, pairs.nbytes)
-                          + pairs.tobytes())
-            idx_offsets.append((cid, pos))
+            rec = _message_index(cid, t[order], o[order])
+            offsets[cid] = pos
             parts.append(rec)
             pos += len(rec)
-        index_len = pos - chunk_start - chunk_len
-        self._write(b''.join(parts))
-        if ch.index:
-            self.start_time = min(self.start_time, start)
-            self.end_time = max(self.end_time, end)
-        offs_body = b''.join(struct.pack('<HQ', c, o) for c, o in idx_offsets)
-        self.chunk_indexes.append(_record(
-            OP_CHUNK_INDEX,
-            struct.pack('<QQQQ', start, end, chunk_start, chunk_len)
-            + struct.pack('<I', len(offs_body)) + offs_body
-            + struct.pack('<Q', index_len) + _str(self.compression)
-            + struct.pack('<QQ', len(comp), len(raw))))
+        self._sink.write(b''.join(parts))
+        self.chunk_indexes.append(ChunkIndex(
+            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_start,
+            chunk_length=len(chunk_rec), message_index_offsets=offsets,
+            message_index_length=pos - chunk_start - len(chunk_rec),
+            compression=self.compression, compressed_size=len(comp),
+            uncompressed_size=len(raw)))
         return True
 
     def add_metadata(self, name: str, items: dict[str, str]) -> None:
         """A Metadata record (after flushing the pending chunk)."""
         self.flush()
-        rec = _record(OP_METADATA, _str(name) + _map(items))
-        self.metadata_records.append((self._pos, len(rec), name))
-        self._write(rec)
+        rec = self._bytes(Metadata(name=name, metadata=dict(items)))
+        self.metadata_indexes.append(MetadataIndex(offset=self._sink.tell(), length=len(rec),
+                                                   name=name))
+        self._sink.write(rec)
 
     def close(self) -> None:
         """Flush, write Data End, the summary, the summary offsets and the footer."""
         if self._closed:
             return
         self.flush()
-        self._write(_record(OP_DATA_END, struct.pack('<I', self._crc)), crc=False)
-        summary_start = self._pos
-        groups = []
-        out = []
-        pos = summary_start
-
-        def group(op: int, records: list[bytes]) -> None:
-            nonlocal pos
+        self._sink.write(self._bytes(DataEnd(data_section_crc=0)))
+        summary_start = self._sink.tell()
+        rb = RecordBuilder()
+        offsets = []
+        counts = dict(sorted(self.channel_counts.items()))
+        groups = [(Opcode.SCHEMA, list(self.schemas.values())),
+                  (Opcode.CHANNEL, list(self.channels.values())),
+                  (Opcode.STATISTICS, [Statistics(
+                      message_count=self.message_count, schema_count=len(self.schemas),
+                      channel_count=len(self.channels), attachment_count=0,
+                      metadata_count=len(self.metadata_indexes),
+                      chunk_count=len(self.chunk_indexes),
+                      message_start_time=self.start_time if self.message_count else 0,
+                      message_end_time=self.end_time, channel_message_counts=counts)]),
+                  (Opcode.CHUNK_INDEX, self.chunk_indexes),
+                  (Opcode.METADATA_INDEX, self.metadata_indexes)]
+        for op, records in groups:
             if not records:
-                return
-            data = b''.join(records)
-            groups.append((op, pos, len(data)))
-            out.append(data)
-            pos += len(data)
-
-        group(OP_SCHEMA, list(self.schemas.values()))
-        group(OP_CHANNEL, list(self.channels.values()))
-        counts = b''.join(struct.pack('<HQ', c, n) for c, n in sorted(self.channel_counts.items()))
-        start = self.start_time if self.message_count else 0
-        group(OP_STATISTICS, [_record(OP_STATISTICS, struct.pack(
-            '<QHIIIIQQ', self.message_count, len(self.schemas), len(self.channels), 0,
-            len(self.metadata_records), len(self.chunk_indexes), start, self.end_time)
-            + struct.pack('<I', len(counts)) + counts)])
-        group(OP_CHUNK_INDEX, self.chunk_indexes)
-        group(OP_METADATA_INDEX, [_record(OP_METADATA_INDEX, struct.pack('<QQ', o, n) + _str(nm))
-                                  for o, n, nm in self.metadata_records])
-        offset_start = pos
-        for op, gstart, glen in groups:
-            out.append(_record(OP_SUMMARY_OFFSET, struct.pack('<BQQ', op, gstart, glen)))
-        footer_head = struct.pack('<BQQQ', OP_FOOTER, 20, summary_start, offset_start)
-        summary = b''.join(out) + footer_head
-        crc = zlib.crc32(summary)
-        self._write(summary + struct.pack('<I', crc) + MAGIC, crc=False)
-        os.close(self._fd)
+                continue
+            begin = rb.count
+            for r in records:
+                r.write(rb)
+            offsets.append(SummaryOffset(group_opcode=op, group_start=summary_start + begin,
+                                         group_length=rb.count - begin))
+        offset_start = summary_start + rb.count
+        for so in offsets:
+            so.write(rb)
+        Footer(summary_start=summary_start, summary_offset_start=offset_start,
+               summary_crc=0).write(rb)
+        self._sink.write(rb.end() + MCAP0_MAGIC)
+        self._sink.close()
         self._closed = True
 
     def abort(self) -> None:
         """Close the file descriptor without finishing the file."""
-        if not self._closed:
-            self._closed = True
-            os.close(self._fd)
+        self._closed = True
+        self._sink.close()
+
+
+_INDEX_HEAD = np.dtype([('op', 'u1'), ('len', '<u8'), ('channel', '<u2'), ('nbytes', '<u4')])
+"""The head of a Message Index record: opcode, record length, channel, bytes of entries."""
+
+
+def _message_index(cid: int, times: np.ndarray, offsets: np.ndarray) -> bytes:
+    """A Message Index record of one channel from its (log time, offset) pairs."""
+    pairs = np.empty((len(times), 2), dtype='<u8')
+    pairs[:, 0] = times
+    pairs[:, 1] = offsets
+    head = np.zeros(1, dtype=_INDEX_HEAD)
+    head['op'] = int(Opcode.MESSAGE_INDEX)
+    head['len'] = _INDEX_HEAD.itemsize - 9 + pairs.nbytes
+    head['channel'] = cid
+    head['nbytes'] = pairs.nbytes
+    return head.tobytes() + pairs.tobytes()
 
 
 @dataclass
@@ -327,34 +428,50 @@ class Topic:
 class BagWriter:
     """Write a rosbag2 bag directory (``metadata.yaml`` + ``NAME_0.mcap``).
 
-    ``bag_dir`` must not exist. ``name`` (default: the directory's name) names the MCAP
-    file, so that a bag written under a temporary directory can be renamed to ``name``
-    (:meth:`close` with ``rename_to``). :meth:`flush` closes the pending chunk and rewrites
+    ``bag_dir`` must not exist, unless ``create`` is False: then it is an empty directory
+    the caller made (a temporary from :func:`..outputs.atomic_dir`). ``name`` (default: the
+    directory's name) names the MCAP file, so that a bag written under a temporary directory
+    can be renamed to ``name``. ``bulk`` selects :class:`BlockMcap` (``writer.mcap.add_block``)
+    instead of the library's writer. :meth:`flush` closes the pending chunk and rewrites
     ``metadata.yaml`` with the counts so far, so a killed recorder leaves a readable bag.
     """
 
     def __init__(self, bag_dir: str | os.PathLike, *, name: str | None = None,
-                 compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE):
+                 compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 bulk: bool = False, create: bool = True):
         self.bag_dir = Path(bag_dir)
-        if self.bag_dir.exists():
-            raise BagExistsError(f'{self.bag_dir}: exists already, not overwriting')
-        try:
-            self.bag_dir.mkdir(parents=True)
-        except FileExistsError as err:
-            raise BagExistsError(f'{self.bag_dir}: exists already, not overwriting') from err
-        except OSError as err:
-            raise BagError(f'{self.bag_dir}: cannot create: {err.strerror}') from err
+        if create:
+            if self.bag_dir.exists() or self.bag_dir.is_symlink():
+                raise BagExistsError(f'{self.bag_dir}: exists already, not overwriting')
+            try:
+                self.bag_dir.mkdir(parents=True)
+            except FileExistsError as err:
+                raise BagExistsError(f'{self.bag_dir}: exists already, not overwriting') \
+                    from err
+            except OSError as err:
+                raise BagError(f'{self.bag_dir}: cannot create: {err.strerror}') from err
         self.file_name = layout.mcap_file_name(name or self.bag_dir.name)
-        self.mcap = McapWriter(self.bag_dir / self.file_name, compression=compression,
-                               chunk_size=chunk_size)
+        cls = BlockMcap if bulk else StreamMcap
+        try:
+            self.mcap = cls(self.bag_dir / self.file_name, compression=compression,
+                            chunk_size=chunk_size)
+        except OSError as err:
+            raise BagError(f'{self.bag_dir / self.file_name}: cannot create: '
+                           f'{err.strerror}') from err
         self.topics: dict[str, Topic] = {}
         self._schema_ids: dict[str, int] = {}
+        self._flushed = self._snapshot()
+
+    @property
+    def path(self) -> Path:
+        """The MCAP file."""
+        return self.bag_dir / self.file_name
 
     def add_topic(self, name: str, type_name: str, qos_profiles: list[dict] | None = None,
                   *, definition: str | None = None, type_hash: str | None = None,
                   serialization_format: str = 'cdr') -> Topic:
         """Register a topic (``type_name`` ``pkg/msg/Type``); the schema text and hash come
-        from the installed interface files unless given."""
+        from the installed interface files (through the ament index) unless given."""
         if name in self.topics:
             return self.topics[name]
         type_name = msgdefs.normalize_type(type_name)
@@ -378,12 +495,17 @@ class BagWriter:
               publish_time: int | None = None) -> None:
         self.mcap.add_message(topic.channel_id, log_time, data, publish_time)
 
-    def metadata(self) -> layout.BagMetadata:
+    def _snapshot(self) -> tuple:
         m = self.mcap
+        return (dict(m.channel_counts), m.message_count, m.start_time, m.end_time)
+
+    def metadata(self, snapshot: tuple | None = None) -> layout.BagMetadata:
+        """``metadata.yaml`` of what was added (or of a :meth:`_snapshot`)."""
+        counts, total, start, end = snapshot or self._snapshot()
         for t in self.topics.values():
-            t.meta.message_count = m.channel_counts[t.channel_id]
-        start = m.start_time if m.message_count and m.start_time < 2 ** 64 - 1 else 0
-        duration = max(0, m.end_time - start) if m.message_count else 0
+            t.meta.message_count = counts.get(t.channel_id, 0)
+        start = start if total else 0
+        duration = max(0, end - start) if total else 0
         count = sum(t.meta.message_count for t in self.topics.values())
         return layout.BagMetadata(
             topics=[t.meta for t in self.topics.values()],
@@ -392,10 +514,11 @@ class BagWriter:
 
     def flush(self) -> bool:
         """Close the pending chunk and update ``metadata.yaml`` (only counts of written
-        chunks appear there)."""
+        chunks appear there). Raises :class:`BagWriteError` when the file cannot be written."""
         wrote = self.mcap.flush()
         if wrote:
-            layout.write_metadata(self.bag_dir, self.metadata())
+            self._flushed = self._snapshot()
+            layout.write_metadata(self.bag_dir, self.metadata(self._flushed))
         return wrote
 
     def close(self, rename_to: str | os.PathLike | None = None) -> Path:
@@ -415,6 +538,25 @@ class BagWriter:
             os.rename(self.bag_dir, target)
             self.bag_dir = target
         return self.bag_dir
+
+    def salvage(self) -> layout.BagMetadata:
+        """After a failed write: close the file as it is (its complete records stay) and
+        write ``metadata.yaml`` of the messages the file holds, read back from it. Raises
+        ``OSError`` if even ``metadata.yaml`` cannot be written."""
+        self.mcap.abort()
+        from .reader import McapFile
+        counts: dict[int, int] = {}
+        start = end = None
+        with McapFile(self.path) as f:
+            st = f.stats()
+            by_topic = {ch.topic: st.counts.get(cid, 0) for cid, ch in f.channels.items()}
+            start, end = st.start, st.end
+        for t in self.topics.values():
+            counts[t.channel_id] = by_topic.get(t.meta.name, 0)
+        total = sum(counts.values())
+        meta = self.metadata((counts, total, start or 0, end or 0))
+        layout.write_metadata(self.bag_dir, meta)
+        return meta
 
     def abort(self) -> None:
         """Stop writing and delete the directory (used for temporary outputs)."""
