@@ -66,8 +66,8 @@ def info_text(path: str | os.PathLike, warnings: list | None = None) -> str:
         services = list(bag.services.values())
         count = sum(t.message_count for t in topics)
         storage = (meta.storage_identifier if meta and meta.storage_identifier else 'mcap')
-        distro = meta.ros_distro if meta and meta.ros_distro else ''
-        if not distro:
+        distro = meta.ros_distro if meta else ''
+        if meta is None:      # a file: the rosbag2 metadata record, as rosbag2's MCAP plugin
             for f in bag.files:
                 distro = f.metadata.get('rosbag2', {}).get('ROS_DISTRO', '')
                 if distro:

@@ -102,7 +102,14 @@ def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name
     from rclpy.signals import SignalHandlerOptions
 
     # the bag names the types: each resolves through the ament index or is refused here
-    classes = {name: msgdefs.message_class(reader.topic(name).type) for name in names}
+    classes = {}
+    for name in names:
+        type_name = reader.topic(name).type
+        try:
+            classes[name] = msgdefs.message_class(type_name)
+        except msgdefs.MessageTypeError as err:
+            raise BagError(f'{reader.path}: topic {name}: type {_short(type_name)!r} refused: '
+                           f'{err}') from None
     stop = {'flag': False}
 
     def on_signal(signum, frame):  # noqa: ARG001

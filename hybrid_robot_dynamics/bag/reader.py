@@ -541,11 +541,19 @@ class TopicInfo:
 
     name: str
     type: str
-    message_count: int
     serialization_format: str
     offered_qos_profiles: list = field(default_factory=list)
     type_description_hash: str = ''
     id: int = 0
+    count: int = field(default=0, repr=False)
+    reader: 'BagReader | None' = field(default=None, repr=False, compare=False)
+
+    @property
+    def message_count(self) -> int:
+        """Messages of the topic in the bag's files (counted on first use)."""
+        if self.reader is not None:
+            self.reader._count()
+        return self.count
 
     @property
     def is_service_event(self) -> bool:
@@ -654,8 +662,9 @@ class BagReader:
         meta = {t.name: t for t in self.metadata.topics} if self.metadata else {}
         self._all: dict[str, TopicInfo] = {}
         for name, m in meta.items():
-            self._all[name] = TopicInfo(name, m.type, 0, m.serialization_format,
-                                        m.offered_qos_profiles, m.type_description_hash)
+            self._all[name] = TopicInfo(name, m.type, m.serialization_format,
+                                        m.offered_qos_profiles, m.type_description_hash,
+                                        reader=self)
         self._luts: list[np.ndarray] = []
         present = set()
         for f in self.files:
@@ -665,8 +674,8 @@ class BagReader:
                 if info is None:
                     schema = f.schemas.get(ch.schema_id)
                     info = self._all[ch.topic] = TopicInfo(
-                        ch.topic, schema.name if schema else '', 0, ch.message_encoding,
-                        _channel_qos(ch), ch.metadata.get('topic_type_hash', ''))
+                        ch.topic, schema.name if schema else '', ch.message_encoding,
+                        _channel_qos(ch), ch.metadata.get('topic_type_hash', ''), reader=self)
                 present.add(ch.topic)
                 lut[cid] = list(self._all).index(ch.topic)
             self._luts.append(lut)
@@ -678,8 +687,9 @@ class BagReader:
     def _count(self) -> None:
         if self._counted:
             return
+        self._counted = True
         for info in self._all.values():
-            info.message_count = 0
+            info.count = 0
         self.start_ns = self.end_ns = None
         for f, lut in zip(self.files, self._luts):
             st = f.stats()
@@ -688,12 +698,11 @@ class BagReader:
                 if tid == _NO_TOPIC:
                     raise f._err(f'corrupt MCAP: {n} message(s) on channel {cid}, which no '
                                  'Channel record defines')
-                self._all[self.topic_names[tid]].message_count += n
+                self._all[self.topic_names[tid]].count += n
             for t in (st.start, st.end):
                 if t is not None:
                     self.start_ns = t if self.start_ns is None else min(self.start_ns, t)
                     self.end_ns = t if self.end_ns is None else max(self.end_ns, t)
-        self._counted = True
 
     def declared_topics(self) -> dict[str, TopicInfo]:
         """The topics without the service-event topics, without reading the messages

@@ -1,0 +1,471 @@
+"""MCAP files of every shape the format allows, odd and damaged ones, read by the bag reader and
+``info`` and compared with what was written (and with the ``mcap`` library's own reading).
+
+The files are made with the ``mcap`` library's writer (every option combination of a
+conformance-style set: chunked or not, summary or not, statistics, indexes, compression none /
+zstd / lz4), by hand from the library's record types (unknown records, service events, wrong
+statistics), and by cutting or flipping bytes of real files.
+"""
+
+import itertools
+import os
+import shutil
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+from bag_helpers import assert_one_line_error, general_setpoints, run_cli, write_setpoint_bag
+from mcap.data_stream import RecordBuilder
+from mcap.reader import NonSeekingReader, make_reader
+from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, Schema)
+from mcap.stream_reader import StreamReader
+from mcap.writer import MCAP0_MAGIC, CompressionType, IndexType, Writer
+
+from hybrid_robot_dynamics.bag import info as info_mod
+from hybrid_robot_dynamics.bag.errors import BagFormatError
+from hybrid_robot_dynamics.bag.reader import BagReader, McapFile
+
+UTC = {'TZ': 'UTC'}
+
+
+def _messages(n=40, topics=('/a', '/b'), t0=1_000_000_000, step=1_000_000, seed=0):
+    """(topic, log_time, publish_time, data) in log-time order, with varied sizes."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        topic = topics[i % len(topics)]
+        data = bytes(rng.integers(0, 256, size=int(rng.integers(4, 60)), dtype=np.uint8))
+        out.append((topic, t0 + i * step, t0 + i * step - 7, data))
+    return out
+
+
+def _write_library(path, msgs, *, chunked=True, summary=True, statistics=True, indexes=True,
+                   compression=CompressionType.ZSTD, chunk_size=300, data_crc=False,
+                   type_names=None):
+    with open(path, 'wb') as fh:
+        w = Writer(fh, chunk_size=chunk_size, compression=compression,
+                   index_types=IndexType.ALL if indexes else IndexType.NONE,
+                   repeat_channels=summary, repeat_schemas=summary, use_chunking=chunked,
+                   use_statistics=statistics and summary, use_summary_offsets=summary,
+                   enable_data_crcs=data_crc)
+        w.start(profile='ros2', library='test')
+        ids = {}
+        for topic in dict.fromkeys(t for t, _, _, _ in msgs):
+            tname = (type_names or {}).get(topic, 'std_msgs/msg/String')
+            sid = w.register_schema(tname, 'ros2msg', b'string data')
+            ids[topic] = w.register_channel(topic, 'cdr', sid)
+        for seq, (topic, lt, pt, data) in enumerate(msgs):
+            w.add_message(ids[topic], lt, data, pt, seq)
+        w.finish()
+    return Path(path)
+
+
+def _ours(path, topics=None):
+    with BagReader(path) as r:
+        return [(t, lt, pt, bytes(d)) for t, lt, pt, d in r.iter_messages(topics)], r
+
+
+def _counts(msgs):
+    out = {}
+    for t, _, _, _ in msgs:
+        out[t] = out.get(t, 0) + 1
+    return out
+
+
+VARIANTS = [v for v in itertools.product(
+    (True, False), (True, False), (True, False), (True, False),
+    (CompressionType.NONE, CompressionType.ZSTD, CompressionType.LZ4))
+    if v[0] or v[4] == CompressionType.NONE]
+
+
+@pytest.mark.parametrize('chunked,summary,statistics,indexes,compression', VARIANTS)
+def test_every_writer_option_reads_back(tmp_path, chunked, summary, statistics, indexes,
+                                        compression):
+    msgs = _messages(60)
+    f = _write_library(tmp_path / 'x.mcap', msgs, chunked=chunked, summary=summary,
+                       statistics=statistics, indexes=indexes, compression=compression)
+    got, r = _ours(f)
+    assert got == msgs
+    assert {n: t.message_count for n, t in r.topics.items()} == _counts(msgs)
+    assert {t.type for t in r.topics.values()} == {'std_msgs/msg/String'}
+    assert r.warnings == [] and r.finalised
+    assert r.time_range() == (msgs[0][1], msgs[-1][1])
+    with open(f, 'rb') as fh:
+        lib = [(c.topic, m.log_time, m.publish_time, m.data)
+               for _, c, m in NonSeekingReader(fh).iter_messages(log_time_order=True)]
+    assert lib == got
+    assert [(t, lt, pt, d) for t, lt, pt, d in got if t == '/b'] == _ours(f, ['/b'])[0]
+
+
+def test_info_when_channels_and_schemas_are_only_inside_chunks(tmp_path):
+    msgs = _messages(50)
+    f = _write_library(tmp_path / 'inner.mcap', msgs, summary=False)
+    with open(f, 'rb') as fh:
+        summary = make_reader(fh).get_summary()
+        assert summary.chunk_indexes and not summary.channels and not summary.schemas
+    p = run_cli('info', f, env=UTC)
+    assert p.returncode == 0 and p.stderr == '', p.stderr
+    assert 'Messages:          50' in p.stdout
+    assert ('Topic: /a | Type: std_msgs/msg/String | Count: 25 | Serialization Format: cdr'
+            in p.stdout)
+    assert 'Topic: /b | Type: std_msgs/msg/String | Count: 25' in p.stdout
+
+
+def test_complete_file_without_summary_is_not_called_unfinalised(tmp_path):
+    f = _write_library(tmp_path / 'nosum.mcap', _messages(10), summary=False, indexes=False)
+    with McapFile(f) as m:
+        assert m.finalised and not m.has_summary and m.warnings == []
+    p = run_cli('info', f)
+    assert p.returncode == 0 and 'not finalised' not in p.stdout + p.stderr
+
+
+def _chunk_ends(path):
+    """(start, end) file offsets of each Chunk record, found with the library's reader."""
+    out = []
+    with open(path, 'rb') as fh:
+        records = StreamReader(fh, emit_chunks=True).records
+        while True:
+            pos = fh.tell()
+            try:
+                rec = next(records)
+            except StopIteration:
+                break
+            if isinstance(rec, Chunk):
+                out.append((pos, fh.tell()))
+    return out
+
+
+def test_truncated_after_the_last_complete_chunk_is_read_up_to_there(tmp_path):
+    msgs = _messages(80)
+    f = _write_library(tmp_path / 'full.mcap', msgs, chunk_size=400)
+    chunks = _chunk_ends(f)
+    assert len(chunks) >= 4
+    data = f.read_bytes()
+    with open(f, 'rb') as fh:
+        per_chunk = []
+        for ci in make_reader(fh).get_summary().chunk_indexes:
+            per_chunk.append(ci.message_end_time)
+    for n, cut in [(3, chunks[2][1] + 5),        # inside the message indexes after chunk 3
+                   (3, chunks[3][0] + 30),       # inside chunk 4: chunks 1-3 complete
+                   (len(chunks), len(data) - 30)]:   # inside the summary
+        g = tmp_path / f'cut_{cut}.mcap'
+        g.write_bytes(data[:cut])
+        got, r = _ours(g)
+        expect = [m for m in msgs if m[1] <= per_chunk[n - 1]]
+        assert got == expect, cut
+        assert any('truncated MCAP' in w for w in r.warnings), r.warnings
+        p = run_cli('info', g)
+        assert p.returncode == 0 and f'Messages:          {len(expect)}' in p.stdout
+        assert 'truncated MCAP' in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def _rec(record) -> bytes:
+    rb = RecordBuilder()
+    record.write(rb)
+    return rb.end()
+
+
+def _unknown(op=0x42, body=b'future record') -> bytes:
+    return struct.pack('<BQ', op, len(body)) + body
+
+
+def test_unknown_records_are_skipped(tmp_path):
+    """Records of opcodes the format does not define (yet), at the top level and inside a
+    chunk, are stepped over."""
+    schema = Schema(id=1, name='std_msgs/msg/String', encoding='ros2msg', data=b'string data')
+    chan = Channel(id=1, topic='/a', message_encoding='cdr', metadata={}, schema_id=1)
+    msgs = [Message(channel_id=1, log_time=10 + i, publish_time=10 + i, sequence=i,
+                    data=b'\x00\x01\x00\x00' + bytes([i])) for i in range(5)]
+    inner = _rec(schema) + _rec(chan) + _unknown(0x90) + b''.join(_rec(m) for m in msgs[:3])
+    chunk = Chunk(compression='', data=inner, message_start_time=10, message_end_time=12,
+                  uncompressed_crc=0, uncompressed_size=len(inner))
+    body = (MCAP0_MAGIC + _rec(Header('ros2', 'test')) + _unknown() + _rec(chunk)
+            + _unknown(0x7F, b'') + b''.join(_rec(m) for m in msgs[3:]) + _rec(DataEnd(0))
+            + _unknown(0x99) + _rec(Footer(0, 0, 0)) + MCAP0_MAGIC)
+    f = tmp_path / 'unknown.mcap'
+    f.write_bytes(body)
+    got, r = _ours(f)
+    assert [(lt, d) for _, lt, _, d in got] == [(m.log_time, m.data) for m in msgs]
+    assert r.warnings == []
+    p = run_cli('info', f)
+    assert p.returncode == 0 and 'Count: 5' in p.stdout
+
+
+def test_corrupt_unchunked_file_with_a_data_crc_is_detected(tmp_path):
+    msgs = _messages(20)
+    f = _write_library(tmp_path / 'crc.mcap', msgs, chunked=False, data_crc=True)
+    _ours(f)     # intact: reads
+    data = bytearray(f.read_bytes())
+    i = data.index(msgs[5][3])
+    data[i + 1] ^= 0x55
+    bad = tmp_path / 'crc_bad.mcap'
+    bad.write_bytes(bytes(data))
+    with pytest.raises(BagFormatError, match='data section CRC mismatch'):
+        BagReader(bad)
+    assert_one_line_error(run_cli('info', bad), 'crc_bad.mcap', 'CRC mismatch')
+
+
+def test_overlapping_chunks_and_files_come_in_log_time_order(tmp_path):
+    rng = np.random.default_rng(3)
+    msgs = _messages(200)
+    shuffled = [msgs[i] for i in rng.permutation(len(msgs))]
+    f = _write_library(tmp_path / 'shuffled.mcap', shuffled, chunk_size=500)
+    got, _ = _ours(f)
+    assert got == sorted(shuffled, key=lambda m: m[1])
+    # two files whose time ranges interleave, in one bag directory
+    d = tmp_path / 'two'
+    d.mkdir()
+    _write_library(d / 'two_0.mcap', msgs[0::2], chunk_size=200)
+    _write_library(d / 'two_1.mcap', msgs[1::2], chunk_size=200)
+    got, r = _ours(d)
+    assert got == msgs and len(r.files) == 2
+
+
+def test_process_rows_in_time_order_across_overlapping_files(tmp_path):
+    from hybrid_robot_dynamics.report import read_csv
+    stamps, state = general_setpoints(120)
+    a = write_setpoint_bag(tmp_path / 'a', stamps[0::2], state.slice(slice(0, None, 2)),
+                           chunk_size=3000)
+    b = write_setpoint_bag(tmp_path / 'b', stamps[1::2], state.slice(slice(1, None, 2)),
+                           chunk_size=3000)
+    d = tmp_path / 'both'
+    d.mkdir()
+    shutil.copy(a / 'a_0.mcap', d / 'both_0.mcap')
+    shutil.copy(b / 'b_0.mcap', d / 'both_1.mcap')
+    p = run_cli('process', d, '-o', tmp_path / 'out', '--csv', tmp_path / 'out.csv')
+    assert p.returncode == 0, p.stderr
+    _, rows = read_csv(str(tmp_path / 'out.csv'))
+    assert len(rows) == 120 and np.all(np.diff(rows[:, 0]) > 0)
+    with BagReader(tmp_path / 'out') as r:
+        times = [lt for _, lt, _, _ in r.iter_messages(['/actuator_forces'])]
+    assert times == sorted(times) and len(times) == 120
+
+
+def test_topic_recorded_without_a_leading_slash_is_selected(tmp_path):
+    stamps, state = general_setpoints(30)
+    bag = write_setpoint_bag(tmp_path / 'rel', stamps, state, topic='setpoint')
+    p = run_cli('process', bag, '-o', tmp_path / 'out')
+    assert p.returncode == 0, p.stderr
+    assert 'processed 30 of 30 setpoints on setpoint' in p.stdout
+    p = run_cli('process', bag, '-o', tmp_path / 'out2', '--setpoint-topic', 'setpoint')
+    assert p.returncode == 0, p.stderr
+    with BagReader(bag) as r:
+        assert r.topic('/setpoint').name == 'setpoint' == r.topic('setpoint').name
+
+
+def test_service_events_are_listed_as_services(tmp_path):
+    msgs = _messages(12, topics=('/chatter', '/add_two_ints/_service_event'))
+    f = _write_library(tmp_path / 'srv.mcap', msgs, type_names={
+        '/add_two_ints/_service_event': 'example_interfaces/srv/AddTwoInts_Event'})
+    with BagReader(f) as r:
+        assert list(r.topics) == ['/chatter'] and list(r.services) == [
+            '/add_two_ints/_service_event']
+    p = run_cli('info', f, env=UTC)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert 'Messages:          6' in lines
+    assert [ln for ln in lines if 'Topic:' in ln] == [
+        'Topic information: Topic: /chatter | Type: std_msgs/msg/String | Count: 6 | '
+        'Serialization Format: cdr']
+    assert lines[-2:] == [
+        'Service:           1',
+        'Service information: Service: /add_two_ints | Type: '
+        'example_interfaces/srv/AddTwoInts | Event Count: 6 | Serialization Format: cdr']
+
+
+def test_start_and_duration_come_from_the_data_not_the_statistics(tmp_path):
+    msgs = _messages(30, t0=1_700_000_000_000_000_000)
+    f = _write_library(tmp_path / 'stats.mcap', msgs)
+    data = bytearray(f.read_bytes())
+    with open(f, 'rb') as fh:
+        stats = make_reader(fh).get_summary().statistics
+    assert stats.message_start_time == msgs[0][1]
+    # overwrite the Statistics record's start and end times (the library does not check the
+    # summary CRC, and neither do we)
+    i = data.index(struct.pack('<QQ', stats.message_start_time, stats.message_end_time))
+    data[i:i + 16] = struct.pack('<QQ', 5, 7)
+    g = tmp_path / 'wrong.mcap'
+    g.write_bytes(bytes(data))
+    with open(g, 'rb') as fh:
+        assert make_reader(fh).get_summary().statistics.message_start_time == 5
+    p = run_cli('info', g, env=UTC)
+    assert p.returncode == 0, p.stderr
+    dur = msgs[-1][1] - msgs[0][1]
+    assert f'Duration:          {dur // 10**9}.{dur % 10**9:09d}s' in p.stdout
+    assert 'Start:             Nov 14 2023 22:13:20.000000000 (1700000000.000000000)' in p.stdout
+
+
+def _meta_yaml(version, files, topic='/setpoint', count=30, qos_depth=10):
+    from hybrid_robot_dynamics.bag.layout import dump_yaml
+    qos = [{'history': 1 if version < 9 else 'keep_last', 'depth': qos_depth,
+            'reliability': 1 if version < 9 else 'reliable',
+            'durability': 2 if version < 9 else 'volatile',
+            'deadline': {'sec': 9223372036, 'nsec': 854775807},
+            'lifespan': {'sec': 9223372036, 'nsec': 854775807},
+            'liveliness': 1 if version < 9 else 'automatic',
+            'liveliness_lease_duration': {'sec': 9223372036, 'nsec': 854775807},
+            'avoid_ros_namespace_conventions': False}]
+    tm = {'name': topic, 'type': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+          'serialization_format': 'cdr'}
+    if version >= 4:
+        tm['offered_qos_profiles'] = qos if version >= 9 else dump_yaml(qos)
+    if version >= 7:
+        tm['type_description_hash'] = 'RIHS01_' + '0' * 64
+    info = {'version': version, 'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': 1}, 'starting_time': {'nanoseconds_since_epoch': 1},
+            'message_count': count,
+            'topics_with_message_count': [{'topic_metadata': tm, 'message_count': count}],
+            'relative_file_paths': files}
+    if version >= 3:
+        info['compression_format'] = ''
+        info['compression_mode'] = ''
+    if version >= 5:
+        info['files'] = [{'path': p, 'starting_time': {'nanoseconds_since_epoch': 1},
+                          'duration': {'nanoseconds': 1}, 'message_count': count}
+                         for p in files]
+    if version >= 6:
+        info['custom_data'] = {}
+    if version >= 8:
+        info['ros_distro'] = 'jazzy'
+    return dump_yaml({'rosbag2_bagfile_information': info})
+
+
+@pytest.mark.parametrize('version', range(1, 10))
+def test_every_metadata_version(tmp_path, version):
+    stamps, state = general_setpoints(30)
+    src = write_setpoint_bag(tmp_path / 'src', stamps, state)
+    bag = tmp_path / 'old'
+    bag.mkdir()
+    shutil.copy(src / 'src_0.mcap', bag / 'old_0.mcap')
+    # version <= 3: the paths start with the bag directory's name (rosbag2 resolves them
+    # against its parent)
+    name = 'old/old_0.mcap' if version <= 3 else 'old_0.mcap'
+    (bag / 'metadata.yaml').write_text(_meta_yaml(version, [name]))
+    p = run_cli('info', bag, env=UTC)
+    assert p.returncode == 0, p.stderr
+    assert f'Files:             {name}' in p.stdout and 'Messages:          30' in p.stdout
+    assert f'ROS Distro:        {"jazzy" if version >= 8 else "unknown"}' in p.stdout
+    p = run_cli('process', bag, '-o', tmp_path / 'out')
+    assert p.returncode == 0 and 'processed 30 of 30' in p.stdout, p.stderr
+
+
+def test_info_is_ros2_bag_info_text(tmp_path):
+    """The whole text, field by field as rosbag2's format_bag_metadata writes it."""
+    stamps, state = general_setpoints(30)
+    bag = write_setpoint_bag(tmp_path / 'b', stamps, state)
+    size = sum(p.stat().st_size for p in bag.iterdir())
+    p = run_cli('info', bag, env=UTC)
+    assert p.returncode == 0 and p.stderr == ''
+    t0, t1 = stamps[0] + 1_000_000, stamps[-1] + 1_000_000
+    assert p.stdout == (
+        '\n'
+        'Files:             b_0.mcap\n'
+        f'Bag size:          {info_mod.format_size(size)}\n'
+        'Storage id:        mcap\n'
+        'ROS Distro:        jazzy\n'
+        'Duration:          0.290000000s\n'
+        f'Start:             Nov 14 2023 22:13:20.001000000 ({t0 // 10**9}.001000000)\n'
+        f'End:               Nov 14 2023 22:13:20.291000000 ({t1 // 10**9}.291000000)\n'
+        'Messages:          30\n'
+        'Topic information: Topic: /setpoint | Type: '
+        'trajectory_msgs/msg/MultiDOFJointTrajectory | Count: 30 | Serialization Format: cdr\n'
+        'Service:           0\n'
+        'Service information: \n')
+    assert info_mod.format_size(1023) == '1023 B' and info_mod.format_size(1536) == '1.5 KiB'
+    p = run_cli('info', bag / 'b_0.mcap', env=UTC)
+    assert p.returncode == 0 and 'ROS Distro:        jazzy' in p.stdout
+    assert 'Files:             b_0.mcap' in p.stdout
+
+
+def test_split_bag_info(tmp_path):
+    msgs = _messages(40)
+    d = tmp_path / 'split'
+    d.mkdir()
+    _write_library(d / 'split_0.mcap', msgs[:20])
+    _write_library(d / 'split_1.mcap', msgs[20:])
+    p = run_cli('info', d, env=UTC)
+    assert p.returncode == 0, p.stderr
+    assert 'Files:             split_0.mcap\n                   split_1.mcap\n' in p.stdout
+    assert 'Messages:          40' in p.stdout and 'Count: 20' in p.stdout
+
+
+def test_metadata_listing_a_file_twice_reads_it_once(tmp_path):
+    stamps, state = general_setpoints(30)
+    bag = write_setpoint_bag(tmp_path / 'dup', stamps, state)
+    (bag / 'metadata.yaml').write_text(_meta_yaml(9, ['dup_0.mcap', 'dup_0.mcap']))
+    p = run_cli('process', bag, '-o', tmp_path / 'out')
+    assert p.returncode == 0 and 'processed 30 of 30' in p.stdout, p.stderr
+    assert 'listed twice; read once' in p.stderr
+    p = run_cli('info', bag)
+    assert 'Messages:          30' in p.stdout and 'listed twice' in p.stderr
+
+
+def test_metadata_paths_outside_the_bag_are_refused(tmp_path):
+    stamps, state = general_setpoints(10)
+    bag = write_setpoint_bag(tmp_path / 'esc', stamps, state)
+    (tmp_path / 'other').mkdir()
+    shutil.copy(bag / 'esc_0.mcap', tmp_path / 'other' / 'x.mcap')
+    for name, needle in (('../other/x.mcap', 'outside the bag directory'),
+                         (str(bag / 'esc_0.mcap'), 'absolute path')):
+        (bag / 'metadata.yaml').write_text(_meta_yaml(9, [name]))
+        assert_one_line_error(run_cli('info', bag), needle)
+
+
+def test_hostile_metadata_yaml(tmp_path):
+    stamps, state = general_setpoints(10)
+    bag = write_setpoint_bag(tmp_path / 'h', stamps, state)
+    laughs = 'a: &a ["x","x"]\n' + ''.join(
+        f'{chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)},*{chr(97 + i)}]\n' for i in range(20))
+    (bag / 'metadata.yaml').write_text(laughs)
+    for verb in ('info', 'process'):
+        args = [verb, bag] + (['-o', tmp_path / 'o'] if verb == 'process' else [])
+        assert_one_line_error(run_cli(*args, timeout=30), 'metadata.yaml',
+                              'are not accepted')
+    (bag / 'metadata.yaml').write_text(_meta_yaml(9, ['h_0.mcap'], qos_depth='ten' * 100))
+    p = run_cli('info', bag)
+    assert_one_line_error(p, 'depth must be an integer', "'tententen")
+    assert len(p.stderr) < 600
+
+
+def test_play_refuses_bad_remaps_and_bad_qos_in_one_line(tmp_path):
+    stamps, state = general_setpoints(10)
+    bag = write_setpoint_bag(tmp_path / 'pl', stamps, state)
+    for remap in ('setpoint:=1bad', 'setpoint:=a//b', 'set point:=x', 'setpoint:=x/'):
+        assert_one_line_error(run_cli('play', bag, '--remap', remap,
+                                      '--wait-for-subscribers', '0'),
+                              'not a valid ROS 2 topic name')
+    (bag / 'metadata.yaml').write_text(_meta_yaml(9, ['pl_0.mcap'], qos_depth='deep'))
+    assert_one_line_error(run_cli('play', bag, '--wait-for-subscribers', '0'),
+                          'depth must be an integer', "'deep'")
+    (bag / 'metadata.yaml').write_text(_meta_yaml(5, ['pl_0.mcap'], qos_depth=2.5))
+    assert_one_line_error(run_cli('play', bag, '--wait-for-subscribers', '0'),
+                          'depth must be an integer', '2.5')
+
+
+def test_bag_naming_a_type_outside_the_ament_index_is_refused(tmp_path):
+    """A bag's type names never import a module: a type that is not an installed interface
+    is refused in one line by play; info and process need no class."""
+    msgs = _messages(6, topics=('/zen',))
+    f = _write_library(tmp_path / 'zen.mcap', msgs, type_names={'/zen': 'this/msg/Zen'})
+    (tmp_path / 'this').mkdir()
+    (tmp_path / 'this' / '__init__.py').write_text('raise SystemExit("imported")\n')
+    p = run_cli('info', f)
+    assert p.returncode == 0 and 'Type: this/msg/Zen | Count: 6' in p.stdout
+    p = run_cli('play', f, '--wait-for-subscribers', '0')
+    assert_one_line_error(p, 'this/msg/Zen')
+    assert 'imported' not in p.stderr
+
+
+def test_process_refuses_an_output_over_its_input(tmp_path):
+    stamps, state = general_setpoints(20)
+    bag = write_setpoint_bag(tmp_path / 'IN', stamps, state)
+    before = {p.name: p.read_bytes() for p in bag.iterdir()}
+    for extra in (['--csv', bag / 'IN_0.mcap'], ['--csv', bag / 'new.csv'],
+                  ['--csv', bag]):
+        p = run_cli('process', bag, '-o', tmp_path / 'OUT', *extra)
+        assert_one_line_error(p, 'input')
+    p = run_cli('process', bag, '-o', bag / 'sub')
+    assert_one_line_error(p, 'input')
+    assert {p.name: p.read_bytes() for p in bag.iterdir()} == before
+    assert sorted(os.listdir(tmp_path)) == ['IN']
