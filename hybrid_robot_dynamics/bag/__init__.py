@@ -1,8 +1,10 @@
 """rosbag2 bags in MCAP storage, as ``ros2 bag record -s mcap`` writes them.
 
 Layers (imports go one way): :mod:`.errors`; :mod:`.layout` (``metadata.yaml``, QoS
-dictionaries); :mod:`.writer` / :mod:`.reader` (MCAP records, chunks, summary; no rclpy);
-:mod:`..msgtypes` (checked type names, ``ros2msg`` schema text and type hashes from the installed ``.msg`` files);
+dictionaries); :mod:`.writer` / :mod:`.reader` (MCAP files through the ``mcap`` library; only
+the Message records of a chunk are packed and unpacked here, with numpy, in bulk; no rclpy);
+:mod:`..msgtypes` (checked type names, ``ros2msg`` schema text and type hashes from the
+installed ``.msg`` files, found through the ament index);
 :mod:`.cdr` (batch numpy CDR codec of the fixed layouts, rclpy per message as the fallback);
 :mod:`.setpoint` (setpoint messages -> :class:`~hybrid_robot_dynamics.PlatformState`);
 then the verbs :mod:`.process` and :mod:`.info` (no DDS) and :mod:`.record` and :mod:`.play`

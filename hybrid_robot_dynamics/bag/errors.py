@@ -26,3 +26,8 @@ class BagFormatError(BagError):
 
 class TopicError(BagError):
     """A topic is missing from the bag, or has another type than the one asked for."""
+
+
+class BagWriteError(BagError):
+    """Writing a bag file failed (e.g. the disk is full); the message names the file. An
+    MCAP file is cut back to its last complete record first."""

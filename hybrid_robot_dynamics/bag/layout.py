@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 
 from .. import safe_yaml
-from .errors import BagFormatError, BagNotFoundError
+from .errors import BagFormatError, BagNotFoundError, BagWriteError
 
 VERSION = 9
 STORAGE_ID = 'mcap'
@@ -131,11 +131,19 @@ def qos_yaml_string(profiles: list[dict]) -> str:
 
 
 def write_metadata(bag_dir: str | os.PathLike, meta: BagMetadata) -> None:
-    """Write ``metadata.yaml`` atomically (temporary name, then rename)."""
+    """Write ``metadata.yaml`` atomically (temporary name in the bag directory the writer
+    created, then rename); :class:`BagWriteError` naming it if that fails."""
     path = Path(bag_dir) / METADATA_NAME
     tmp = path.with_name(METADATA_NAME + '.tmp')
-    tmp.write_text(dump_yaml(meta.to_dict()), encoding='utf-8')
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(dump_yaml(meta.to_dict()), encoding='utf-8')
+        os.replace(tmp, path)
+    except OSError as err:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise BagWriteError(f'{path}: cannot write: {err.strerror or err}') from err
 
 
 def _cut(value: Any, n: int = 200) -> str:

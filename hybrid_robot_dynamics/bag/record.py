@@ -33,6 +33,9 @@ from .writer import BagWriter, BagWriteError
 SUBSCRIPTION_DEPTH = 1000
 """Queue depth of the recorder's subscriptions (room for scheduling hiccups at kHz rates)."""
 DISCOVERY_PERIOD_S = 0.1
+RESERVE_BYTES = 64 * 1024
+"""Disk space held back while recording, given back for the final summary and
+``metadata.yaml`` (also when the disk fills up)."""
 
 
 def _absolute(topic: str) -> str:
@@ -50,7 +53,8 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
     from rclpy.signals import SignalHandlerOptions
 
     wanted = [_absolute(t) for t in topics]
-    writer = BagWriter(output, compression='' if compression == 'none' else compression)
+    writer = BagWriter(output, compression='' if compression == 'none' else compression,
+                       reserve_bytes=RESERVE_BYTES)
     stop = {'flag': False}
     failure: list = []
 
@@ -174,12 +178,12 @@ def _failed(writer: BagWriter, err: Exception) -> BagError:
             pass
         return BagError(f'record: {err}; stopped, the bag {writer.bag_dir} holds what came '
                         'before')
-    reason = str(err)
+    reason = (str(err) if isinstance(err, BagError) else
+              f'{writer.path}: cannot write: {getattr(err, "strerror", None) or err}')
     try:
         meta = writer.salvage()
         kept = (f'kept {meta.message_count} messages in complete chunks; wrote '
                 f'{writer.bag_dir / layout.METADATA_NAME}')
     except (BagError, OSError) as err2:
-        kept = (f'kept the complete chunks; could not write {layout.METADATA_NAME} '
-                f'({getattr(err2, "strerror", None) or err2})')
+        kept = f'kept the complete chunks; {err2}'
     return BagError(f'{reason}; recording stopped, {kept}')

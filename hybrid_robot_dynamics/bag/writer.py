@@ -39,7 +39,7 @@ from mcap.writer import MCAP0_MAGIC, CompressionType, IndexType, Writer
 
 from .. import msgtypes as msgdefs
 from . import layout
-from .errors import BagError, BagExistsError
+from .errors import BagError, BagExistsError, BagWriteError
 
 DEFAULT_CHUNK_SIZE = 768 * 1024
 """Bytes of records per chunk before it is closed (rosbag2's MCAP default)."""
@@ -47,11 +47,6 @@ DEFAULT_CHUNK_SIZE = 768 * 1024
 LIBRARY = 'hybrid_robot_dynamics.bag'
 ZSTD_LEVEL = 1
 """zstd level of :class:`BlockMcap` (fast; the library writer uses zstd's default)."""
-
-
-class BagWriteError(BagError):
-    """Writing a bag file failed (e.g. the disk is full); the file is cut back to its last
-    complete record."""
 
 
 def message_block_dtype(data_size: int) -> np.dtype:
@@ -438,7 +433,7 @@ class BagWriter:
 
     def __init__(self, bag_dir: str | os.PathLike, *, name: str | None = None,
                  compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 bulk: bool = False, create: bool = True):
+                 bulk: bool = False, create: bool = True, reserve_bytes: int = 0):
         self.bag_dir = Path(bag_dir)
         if create:
             if self.bag_dir.exists() or self.bag_dir.is_symlink():
@@ -461,6 +456,25 @@ class BagWriter:
         self.topics: dict[str, Topic] = {}
         self._schema_ids: dict[str, int] = {}
         self._flushed = self._snapshot()
+        self._reserve = None
+        if reserve_bytes > 0:
+            self._reserve = self.bag_dir / f'.{self.file_name}.reserve'
+            fd = os.open(self._reserve, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            try:
+                os.posix_fallocate(fd, 0, reserve_bytes)
+            except OSError:
+                pass
+            finally:
+                os.close(fd)
+
+    def release_reserve(self) -> None:
+        """Give back the space reserved for the last ``metadata.yaml`` and the summary."""
+        if self._reserve is not None:
+            try:
+                os.unlink(self._reserve)
+            except OSError:
+                pass
+            self._reserve = None
 
     @property
     def path(self) -> Path:
@@ -524,6 +538,7 @@ class BagWriter:
     def close(self, rename_to: str | os.PathLike | None = None) -> Path:
         """Finish the MCAP file (with the ``rosbag2`` metadata record) and ``metadata.yaml``;
         optionally rename the directory (atomic, same file system). Returns the bag path."""
+        self.release_reserve()
         self.mcap.flush()
         meta = self.metadata()
         info = layout.dump_yaml(meta.to_dict()['rosbag2_bagfile_information'])
@@ -542,8 +557,9 @@ class BagWriter:
     def salvage(self) -> layout.BagMetadata:
         """After a failed write: close the file as it is (its complete records stay) and
         write ``metadata.yaml`` of the messages the file holds, read back from it. Raises
-        ``OSError`` if even ``metadata.yaml`` cannot be written."""
+        :class:`BagWriteError` if even ``metadata.yaml`` cannot be written."""
         self.mcap.abort()
+        self.release_reserve()
         from .reader import McapFile
         counts: dict[int, int] = {}
         start = end = None
@@ -561,4 +577,5 @@ class BagWriter:
     def abort(self) -> None:
         """Stop writing and delete the directory (used for temporary outputs)."""
         self.mcap.abort()
+        self.release_reserve()
         shutil.rmtree(self.bag_dir, ignore_errors=True)
