@@ -22,9 +22,15 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- MCAP bag support: "mcap-ros2-support" is a rosdep key in rosdep/python.yaml
-       that resolves via pip (it pulls in the "mcap" library, which has no key of
-       its own). "rosbags" likewise has only a pip key (python3-rosbags-pip); it is
+  <!-- MCAP bag support. The bag verbs import the "mcap" library at run time, and through it
+       "zstandard" (zstd chunks, the default) and "lz4" (lz4 chunks). rosdistro's
+       rosdep/python.yaml has no key for "mcap", "zstandard" or "lz4" (python3-zstandard and
+       python3-lz4 do not exist there; base.yaml only has the C libraries liblz4/libzstd).
+       The one key that brings them is "mcap-ros2-support": it resolves via pip, and that
+       pip package requires "mcap", which requires "lz4" and "zstandard". So it is the
+       run-time dependency that carries "mcap", although the package's code imports only
+       "mcap" itself ("mcap_ros2" is used by the tests, to cross-check the files).
+       "rosbags" has only a pip key (python3-rosbags-pip) and is used by tests only; it is
        left to pip via requirements.txt. -->
   <exec_depend>mcap-ros2-support</exec_depend>
 

@@ -14,9 +14,11 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'pyyaml'],
+    # mcap: the bag verbs' MCAP reader/writer; zstandard, lz4: chunk compression (imported
+    # by mcap and by the bulk writer).
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'mcap', 'zstandard', 'lz4'],
     # Not tests_require: colcon test / setuptools reject it nowadays.
-    extras_require={'test': ['pytest', 'hypothesis']},
+    extras_require={'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'rosbags']},
     zip_safe=True,
     maintainer='hybrid_robot_dynamics maintainers',
     maintainer_email='maintainers@example.com',

@@ -90,6 +90,20 @@ def raw_rate(mcap_file: Path, limit: int) -> tuple[float, int]:
     return n / (time.perf_counter() - t), n
 
 
+def play_read_rate(bag: Path, limit: int) -> tuple[float, int]:
+    """Messages per second through ``BagReader.iter_messages`` (what ``play`` reads, in
+    log-time order; no publishing)."""
+    from hybrid_robot_dynamics.bag.reader import BagReader
+    n = 0
+    t = time.perf_counter()
+    with BagReader(bag) as r:
+        for _ in r.iter_messages(['/setpoint']):
+            n += 1
+            if n >= limit:
+                break
+    return n / (time.perf_counter() - t), n
+
+
 def rclpy_rate(bag: Path, limit: int) -> tuple[float, int]:
     from rclpy.serialization import deserialize_message
     from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -212,6 +226,9 @@ def main() -> None:
         raw, n_raw = raw_rate(bag / f'{bag.name}_0.mcap', min(n, 1_000_000))
         print(f'raw MCAP records (mcap library iter_messages, no decoding): {raw:,.0f}/s '
               f'over {n_raw} messages', flush=True)
+        play_rate, n_play = play_read_rate(bag, min(n, 1_000_000))
+        print(f'play read path (BagReader.iter_messages, log-time order): {play_rate:,.0f} '
+              f'messages/s over {n_play} messages', flush=True)
         dec, n_dec = rclpy_rate(bag, min(n, 50_000))
         print(f'rclpy deserialize_message per message: {dec:,.0f}/s '
               f'({1e6 / dec:.1f} us) over {n_dec} messages', flush=True)
@@ -222,6 +239,7 @@ def main() -> None:
         print(json.dumps({'setpoints': n, 'process_seconds': round(dt, 3),
                           'process_setpoints_per_s': round(process_rate),
                           'raw_records_per_s': round(raw), 'rclpy_decode_per_s': round(dec),
+                          'play_read_per_s': round(play_rate),
                           'record_drops': rb['drops'],
                           'record_messages_per_topic': rb['sent_per_topic']}))
     finally:
