@@ -469,3 +469,68 @@ def test_process_refuses_an_output_over_its_input(tmp_path):
     assert_one_line_error(p, 'input')
     assert {p.name: p.read_bytes() for p in bag.iterdir()} == before
     assert sorted(os.listdir(tmp_path)) == ['IN']
+
+
+def test_process_params_file_is_read_by_the_bounded_reader(tmp_path):
+    stamps, state = general_setpoints(10)
+    bag = write_setpoint_bag(tmp_path / 'pp', stamps, state)
+    laughs = ('/**:\n  ros__parameters:\n    a: &a ["x","x"]\n' + ''.join(
+        f'    {chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)},*{chr(97 + i)}]\n'
+        for i in range(20)))
+    params = tmp_path / 'laughs.yaml'
+    params.write_text(laughs)
+    p = run_cli('process', bag, '-o', tmp_path / 'o', '--params', params, timeout=30)
+    assert_one_line_error(p, 'laughs.yaml', 'are not accepted')
+    p = run_cli('process', bag, '-o', tmp_path / 'o', '--params', params, '--csv', params)
+    assert_one_line_error(p, 'input')
+    assert params.read_text() == laughs
+
+
+def test_process_output_reads_in_mcap_ros2_support_and_rosbags(tmp_path):
+    """The bulk writer's files (numpy-packed messages and message indexes, every other
+    record through mcap.records) read back in both independent readers."""
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+    stamps, state = general_setpoints(50)
+    bag = write_setpoint_bag(tmp_path / 'in', stamps, state)
+    p = run_cli('process', bag, '-o', tmp_path / 'out')
+    assert p.returncode == 0, p.stderr
+    with BagReader(tmp_path / 'out') as r:
+        ours = {}
+        for t, lt, _, d in r.iter_messages():
+            ours.setdefault(t, []).append((lt, bytes(d)))
+    lib = {}
+    for m in read_ros2_messages(str(tmp_path / 'out' / 'out_0.mcap')):
+        lib.setdefault(m.channel.topic, []).append((m.log_time_ns, m.ros_msg))
+    assert {t: len(v) for t, v in lib.items()} == {t: 50 for t in ours} and len(ours) == 4
+    forces = [list(m.data) for _, m in lib['/actuator_forces']]
+    with AnyReader([tmp_path / 'out']) as ar:
+        conns = [c for c in ar.connections if c.topic == '/actuator_forces']
+        theirs = [list(ar.deserialize(raw, c.msgtype).data)
+                  for c, _, raw in ar.messages(connections=conns)]
+    assert theirs == forces and len(forces) == 50
+    with open(tmp_path / 'out' / 'out_0.mcap', 'rb') as fh:
+        s = make_reader(fh).get_summary()
+        assert s.statistics.message_count == 200
+        assert all(ci.message_index_offsets for ci in s.chunk_indexes)
+        times = [(c.topic, m.log_time) for _, c, m in make_reader(fh).iter_messages(
+            topics=['/lock_torque'])]
+    assert [t for _, t in times] == [lt for lt, _ in ours['/lock_torque']]
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', ''])
+def test_bag_writer_compressions_read_in_rosbags(tmp_path, compression):
+    from rosbags.highlevel import AnyReader
+
+    from hybrid_robot_dynamics.bag.writer import BagWriter
+    for bulk in (False, True):
+        d = tmp_path / f'w{int(bulk)}'
+        w = BagWriter(d, compression=compression, bulk=bulk, chunk_size=200)
+        t = w.add_topic('/chatter', 'std_msgs/msg/String')
+        for i in range(30):
+            w.write(t, 100 + i, b'\x00\x01\x00\x00' + struct.pack('<I', 3) + b'hi\x00')
+        w.close()
+        with AnyReader([d]) as ar:
+            got = [ar.deserialize(raw, c.msgtype).data for c, _, raw in ar.messages()]
+        assert got == ['hi'] * 30
+        assert [lt for _, lt, _, _ in _ours(d)[0]] == list(range(100, 130))

@@ -61,7 +61,8 @@ def node_settings(params_file: str | None, overrides: Sequence[str]
         try:
             doc = safe_yaml.load_file(params_file)
         except safe_yaml.YamlError as err:
-            raise ParameterError(str(params_file), None, str(err)) from None
+            raise ParameterError(str(params_file), None,
+                                 str(err).removeprefix(f'{params_file}: ')) from None
         flat = params.flatten_params_yaml(doc, str(params_file))
         node.update({n: params.coerce(n, v) for n, v in flat.items() if n in node_names})
     model_texts = []
@@ -77,10 +78,15 @@ def node_settings(params_file: str | None, overrides: Sequence[str]
 def _process(args) -> int:
     from ..cli import CliError, load_model
     from . import process
+    from ..outputs import check_outputs
+    try:   # before any input is read: no output may be, or be inside, an input
+        check_outputs([args.output, args.csv], [args.bag, args.params])
+    except ERRORS as err:
+        raise _cli_error(err) from err
     model_texts, node = node_settings(None, args.overrides)
-    model = load_model(args.params, model_texts)  # reports a bad params file in one line
-    if args.params:
+    if args.params:   # the bounded reader first: a hostile file is refused before anything
         node = {**node_settings(args.params, ())[1], **node}
+    model = load_model(args.params, model_texts)  # reports a bad params file in one line
     base_frame = node.get('base_frame', setpoint_default_frame())
     if args.base_frame is not None:
         if 'base_frame' in node and node['base_frame'] != args.base_frame:
