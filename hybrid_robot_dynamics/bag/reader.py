@@ -251,6 +251,8 @@ class McapFile:
 
     # -- opening -----------------------------------------------------------------------------
     def _open(self) -> None:
+        if self.size < MAGIC_SIZE:
+            raise self._err(f'not an MCAP file ({self.size} bytes, shorter than the magic)')
         self._fh.seek(0)
         try:
             header = next(StreamReader(self._fh, record_size_limit=RECORD_LIMIT).records)
