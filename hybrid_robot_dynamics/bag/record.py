@@ -129,7 +129,8 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
                         subscribe(name, msgdefs.normalize_type(types[0]))
                     except msgdefs.MessageTypeError as err:
                         if not failure:
-                            failure.append(err)
+                            failure.append(_TypeRefused(
+                                f'{name}: type {types[0][:200]!r} refused: {err}'))
                         stop['flag'] = True
                         return
 
@@ -168,10 +169,14 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
     return 0
 
 
+class _TypeRefused(BagError):
+    """A topic's type (as the graph reports it) is not an installed interface."""
+
+
 def _failed(writer: BagWriter, err: Exception) -> BagError:
     """The one-line error of a recording that stopped on ``err``, after keeping what the
     file holds (complete chunks) and writing ``metadata.yaml`` for it if there is room."""
-    if isinstance(err, msgdefs.MessageTypeError):
+    if isinstance(err, _TypeRefused):
         try:
             writer.close()
         except (BagWriteError, OSError):
