@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hybrid_robot_dynamics.bag import setpoint  # noqa: E402
-from hybrid_robot_dynamics.bag.writer import BagWriter, message_block_dtype  # noqa: E402
+from hybrid_robot_dynamics.bag.writer import (MESSAGE_OPCODE, BagWriter,  # noqa: E402
+                                              message_block_dtype)
 from hybrid_robot_dynamics.model import default_model  # noqa: E402
 from hybrid_robot_dynamics.trajectories import scenario_state  # noqa: E402
 
@@ -66,7 +67,7 @@ def make_setpoint_bag(path: Path, n: int) -> Path:
         rows[:, 4:8] = sec
         rows[:, 8:12] = nsec
         blk = np.empty(b - a, dtype=rec)
-        blk['op'] = 5
+        blk['op'] = MESSAGE_OPCODE
         blk['len'] = probe.shape[1] + 22
         blk['channel'] = topic.channel_id
         blk['seq'] = mc.next_sequences(topic.channel_id, b - a)

@@ -36,7 +36,7 @@ from ..model import LEG_NAMES, RobotModel
 from . import cdr, setpoint
 from .errors import BagExistsError
 from .reader import BagReader
-from .writer import BagWriter, message_block_dtype
+from .writer import MESSAGE_OPCODE, BagWriter, message_block_dtype
 
 FORCES_TOPIC = '/actuator_forces'
 POWERS_TOPIC = '/actuator_powers'
@@ -203,7 +203,7 @@ class OutputEncoder:
                     self.paths_l['sec']: sec, self.paths_l['nanosec']: nsec,
                     self.paths_l['torque_z']: (lock.reshape(-1, 1), '<f8')}, n))):
             sub = blk[key]
-            sub['op'] = 5
+            sub['op'] = MESSAGE_OPCODE
             sub['len'] = rec['data'].shape[0] + 22
             sub['channel'] = topic.channel_id
             sub['seq'] = mc.next_sequences(topic.channel_id, n)

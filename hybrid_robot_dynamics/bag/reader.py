@@ -502,14 +502,9 @@ class McapFile:
             elif op == schema or op == channel:
                 self._register(op, raw[pos + _FRAME:nxt], where)
             pos = nxt
-        if block is not None:
+        if block is not None:     # the first Message and every record after it: one size
             first, stride, heads = block
             start = np.arange(first, end, stride, dtype=np.int64)
-            if singles:
-                pre = np.asarray(singles, dtype=np.int64)
-                heads = np.concatenate([buf[pre[:, None] + np.arange(_MESSAGE_HEAD.itemsize)]
-                                        .copy().view(_MESSAGE_HEAD).ravel(), heads])
-                start = np.concatenate([pre, start])
         elif singles:
             start = np.asarray(singles, dtype=np.int64)
             heads = buf[start[:, None] + np.arange(_MESSAGE_HEAD.itemsize)].copy().view(

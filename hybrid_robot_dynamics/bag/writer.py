@@ -397,6 +397,8 @@ class BlockMcap(_Counts):
 
 _INDEX_HEAD = np.dtype([('op', 'u1'), ('len', '<u8'), ('channel', '<u2'), ('nbytes', '<u4')])
 """The head of a Message Index record: opcode, record length, channel, bytes of entries."""
+_FRAME = 9
+"""Opcode (1 byte) and record length (8 bytes) before every record's body."""
 
 
 def _message_index(cid: int, times: np.ndarray, offsets: np.ndarray) -> bytes:
@@ -406,7 +408,7 @@ def _message_index(cid: int, times: np.ndarray, offsets: np.ndarray) -> bytes:
     pairs[:, 1] = offsets
     head = np.zeros(1, dtype=_INDEX_HEAD)
     head['op'] = int(Opcode.MESSAGE_INDEX)
-    head['len'] = _INDEX_HEAD.itemsize - 9 + pairs.nbytes
+    head['len'] = _INDEX_HEAD.itemsize - _FRAME + pairs.nbytes
     head['channel'] = cid
     head['nbytes'] = pairs.nbytes
     return head.tobytes() + pairs.tobytes()
