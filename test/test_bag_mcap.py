@@ -42,11 +42,13 @@ def _messages(n=40, topics=('/a', '/b'), t0=1_000_000_000, step=1_000_000, seed=
 
 def _write_library(path, msgs, *, chunked=True, summary=True, statistics=True, indexes=True,
                    compression=CompressionType.ZSTD, chunk_size=300, data_crc=False,
-                   type_names=None):
+                   type_names=None, repeat_schemas=None, repeat_channels=None):
     with open(path, 'wb') as fh:
         w = Writer(fh, chunk_size=chunk_size, compression=compression,
                    index_types=IndexType.ALL if indexes else IndexType.NONE,
-                   repeat_channels=summary, repeat_schemas=summary, use_chunking=chunked,
+                   repeat_channels=summary if repeat_channels is None else repeat_channels,
+                   repeat_schemas=summary if repeat_schemas is None else repeat_schemas,
+                   use_chunking=chunked,
                    use_statistics=statistics and summary, use_summary_offsets=summary,
                    enable_data_crcs=data_crc)
         w.start(profile='ros2', library='test')
@@ -110,6 +112,18 @@ def test_info_when_channels_and_schemas_are_only_inside_chunks(tmp_path):
     assert ('Topic: /a | Type: std_msgs/msg/String | Count: 25 | Serialization Format: cdr'
             in p.stdout)
     assert 'Topic: /b | Type: std_msgs/msg/String | Count: 25' in p.stdout
+
+
+@pytest.mark.parametrize('channels,schemas', [(True, False), (False, True)])
+def test_info_when_the_summary_repeats_only_channels_or_only_schemas(tmp_path, channels,
+                                                                     schemas):
+    msgs = _messages(30)
+    f = _write_library(tmp_path / 'half.mcap', msgs, repeat_channels=channels,
+                       repeat_schemas=schemas)
+    got, r = _ours(f)
+    assert got == msgs
+    assert {n: (t.type, t.message_count) for n, t in r.topics.items()} == {
+        '/a': ('std_msgs/msg/String', 15), '/b': ('std_msgs/msg/String', 15)}
 
 
 def test_complete_file_without_summary_is_not_called_unfinalised(tmp_path):
@@ -399,6 +413,16 @@ def test_metadata_listing_a_file_twice_reads_it_once(tmp_path):
     assert 'listed twice; read once' in p.stderr
     p = run_cli('info', bag)
     assert 'Messages:          30' in p.stdout and 'listed twice' in p.stderr
+
+
+def test_rosbag2_compressed_bags_are_refused_in_one_line(tmp_path):
+    stamps, state = general_setpoints(10)
+    bag = write_setpoint_bag(tmp_path / 'z', stamps, state)
+    text = _meta_yaml(9, ['z_0.mcap']).replace("compression_format: ''",
+                                                'compression_format: zstd').replace(
+        "compression_mode: ''", 'compression_mode: FILE')
+    (bag / 'metadata.yaml').write_text(text)
+    assert_one_line_error(run_cli('info', bag), 'compressed bag', "'zstd'", "'FILE'")
 
 
 def test_metadata_paths_outside_the_bag_are_refused(tmp_path):

@@ -405,6 +405,9 @@ class McapFile:
             return True   # read from the start: channels may be inside the chunks only
         if not self.channels:
             return any(ref.offset >= 0 for ref in self.chunks)
+        if any(ch.schema_id and ch.schema_id not in self.schemas
+               for ch in self.channels.values()):
+            return True   # the summary repeats the channels but not their schemas
         return any(ref.channels is not None and not ref.channels <= self.channels.keys()
                    for ref in self.chunks)
 
@@ -613,6 +616,12 @@ class BagReader:
                     raise BagFormatError(
                         f'{self.path}: storage {_short(self.metadata.storage_identifier)!r} is '
                         'not supported (only mcap)')
+                if self.metadata.compression_mode or self.metadata.compression_format:
+                    raise BagFormatError(
+                        f'{self.path}: a compressed bag (compression_format '
+                        f'{_short(self.metadata.compression_format)!r}, compression_mode '
+                        f'{_short(self.metadata.compression_mode)!r}) is not supported; '
+                        'decompress it first (ros2 bag convert)')
                 files, warn = bag_files(self.path, self.metadata)
                 self.warnings += warn
                 if not files:
