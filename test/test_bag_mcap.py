@@ -558,3 +558,25 @@ def test_bag_writer_compressions_read_in_rosbags(tmp_path, compression):
             got = [ar.deserialize(raw, c.msgtype).data for c, _, raw in ar.messages()]
         assert got == ['hi'] * 30
         assert [lt for _, lt, _, _ in _ours(d)[0]] == list(range(100, 130))
+
+
+def test_channels_first_defined_inside_later_chunks(tmp_path):
+    """A summary that lists only the first channel, and no message indexes: the second
+    channel is found inside its chunk, while counting and while reading."""
+    msgs = _messages(40)
+    f = tmp_path / 'late.mcap'
+    with open(f, 'wb') as fh:
+        w = Writer(fh, chunk_size=200, index_types=IndexType.CHUNK, repeat_channels=False,
+                   repeat_schemas=False)
+        w.start(profile='ros2', library='test')
+        sid = w.register_schema('std_msgs/msg/String', 'ros2msg', b'string data')
+        ids = {'/a': w.register_channel('/a', 'cdr', sid)}
+        for seq, (topic, lt, pt, data) in enumerate(msgs):
+            if topic not in ids:
+                ids[topic] = w.register_channel(topic, 'cdr', sid)
+            w.add_message(ids[topic], lt, data, pt, seq)
+        w.finish()
+    got, r = _ours(f)
+    assert got == msgs
+    assert {n: t.message_count for n, t in r.topics.items()} == {'/a': 20, '/b': 20}
+    assert _ours(f, ['/b'])[0] == [m for m in msgs if m[0] == '/b']

@@ -666,8 +666,11 @@ class BagReader:
     # -- topics ------------------------------------------------------------------------------
     def _build_topics(self) -> None:
         meta = {t.name: t for t in self.metadata.topics} if self.metadata else {}
-        self._all: dict[str, TopicInfo] = {}
+        old = getattr(self, '_all', {})
+        self._all: dict[str, TopicInfo] = dict(old)   # known topics keep their ids
         for name, m in meta.items():
+            if name in old:
+                continue
             self._all[name] = TopicInfo(name, m.type, m.serialization_format,
                                         m.offered_qos_profiles, m.type_description_hash,
                                         reader=self)
@@ -694,11 +697,14 @@ class BagReader:
         if self._counted:
             return
         self._counted = True
+        stats = [f.stats() for f in self.files]
+        if any(int(lut[cid]) == _NO_TOPIC for lut, st in zip(self._luts, stats)
+               for cid in st.counts):
+            self._build_topics()    # channels found inside chunks while counting
         for info in self._all.values():
             info.count = 0
         self.start_ns = self.end_ns = None
-        for f, lut in zip(self.files, self._luts):
-            st = f.stats()
+        for f, lut, st in zip(self.files, self._luts, stats):
             for cid, n in st.counts.items():
                 tid = int(lut[cid])
                 if tid == _NO_TOPIC:
