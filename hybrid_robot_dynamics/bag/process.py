@@ -271,74 +271,72 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
         raise BagExistsError(f'{target}: exists already, not overwriting')
     if csv is not None and Path(csv).is_dir():
         raise BagExistsError(f'{csv}: is a directory')
-    with BagReader(bag) as reader:
+    with BagReader(bag) as reader, contextlib.ExitStack() as outputs:
         topic = reader.topic(setpoint_topic, setpoint.SETPOINT_TYPE)
         for line in reader.warnings:
             print(f'warning: {line}', file=stderr, flush=True)
         report = ProcessReport(str(bag), topic.name, str(target), csv=csv)
-        with contextlib.ExitStack() as outputs:
-            tmp = outputs.enter_context(atomic_dir(target))
-            csv_tmp = outputs.enter_context(atomic_path(csv)) if csv is not None else None
-            writer = BagWriter(tmp, name=target.name, compression=compression, bulk=True,
-                               create=False)
-            try:
-                enc = OutputEncoder(writer, base_frame)
-                bar = Progress(reader.expected_count(topic.name), stderr, progress)
-                table = [] if csv else None
-                pending: list = []
-                pending_n = 0
-                index = 0
+        tmp = outputs.enter_context(atomic_dir(target))
+        csv_tmp = outputs.enter_context(atomic_path(csv)) if csv is not None else None
+        writer = BagWriter(tmp, name=target.name, compression=compression, bulk=True,
+                           create=False)
+        try:
+            enc = OutputEncoder(writer, base_frame)
+            bar = Progress(reader.expected_count(topic.name), stderr, progress)
+            table = [] if csv else None
+            pending: list = []
+            pending_n = 0
+            index = 0
 
-                def flush_pending() -> None:
-                    nonlocal pending, pending_n
-                    if not pending:
-                        return
-                    sp = pending[0] if len(pending) == 1 else _concat(pending)
-                    pending, pending_n = [], 0
-                    ok, res, rej = compute(model, sp.state)
-                    for pos, reason in rej:
-                        _reject(report, int(sp.index[pos]), reason)
-                    good = sp.take(ok)
-                    keep, res, hits = apply_limits(model, res, on_violation)
-                    if on_violation == 'clamp':
-                        report.clamped += len(hits)
-                        for pos, reason in hits[:max(0, MAX_REPORTED
-                                                     - len(report.first_clamped))]:
-                            report.first_clamped.append((int(good.index[pos]), reason))
-                    else:
-                        for pos, reason in hits:
-                            _reject(report, int(good.index[pos]), reason)
-                        if len(hits):
-                            good = good.take(keep)
-                    report.processed += len(good)
-                    enc.write(good.log_time, good.publish_time, good.stamp_ns, res)
-                    if table is not None:
-                        table.append((good.stamp_ns, res))
-
-                for _, arrays in reader.iter_chunks([topic.name]):
-                    if not len(arrays):
-                        continue
-                    sp, rej = setpoint.decode(arrays, index, model.h, base_frame)
-                    index += len(arrays)
-                    report.total += len(arrays)
-                    for i, reason in rej:
-                        _reject(report, i, reason)
-                    if len(sp):
-                        pending.append(sp)
-                        pending_n += len(sp)
-                    if pending_n >= BATCH:
-                        flush_pending()
-                    bar.update(index)
-                flush_pending()
-                bar.done()
-                report.first_rejections.sort()
-                report.first_rejections = report.first_rejections[:MAX_REPORTED]
+            def flush_pending() -> None:
+                nonlocal pending, pending_n
+                if not pending:
+                    return
+                sp = pending[0] if len(pending) == 1 else _concat(pending)
+                pending, pending_n = [], 0
+                ok, res, rej = compute(model, sp.state)
+                for pos, reason in rej:
+                    _reject(report, int(sp.index[pos]), reason)
+                good = sp.take(ok)
+                keep, res, hits = apply_limits(model, res, on_violation)
+                if on_violation == 'clamp':
+                    report.clamped += len(hits)
+                    for pos, reason in hits[:max(0, MAX_REPORTED - len(report.first_clamped))]:
+                        report.first_clamped.append((int(good.index[pos]), reason))
+                else:
+                    for pos, reason in hits:
+                        _reject(report, int(good.index[pos]), reason)
+                    if len(hits):
+                        good = good.take(keep)
+                report.processed += len(good)
+                enc.write(good.log_time, good.publish_time, good.stamp_ns, res)
                 if table is not None:
-                    _write_csv(csv_tmp, table, csv_writer)
-                writer.close()
-            except BaseException:
-                writer.mcap.abort()
-                raise
+                    table.append((good.stamp_ns, res))
+
+            for _, arrays in reader.iter_chunks([topic.name]):
+                if not len(arrays):
+                    continue
+                sp, rej = setpoint.decode(arrays, index, model.h, base_frame)
+                index += len(arrays)
+                report.total += len(arrays)
+                for i, reason in rej:
+                    _reject(report, i, reason)
+                if len(sp):
+                    pending.append(sp)
+                    pending_n += len(sp)
+                if pending_n >= BATCH:
+                    flush_pending()
+                bar.update(index)
+            flush_pending()
+            bar.done()
+            report.first_rejections.sort()
+            report.first_rejections = report.first_rejections[:MAX_REPORTED]
+            if table is not None:
+                _write_csv(csv_tmp, table, csv_writer)
+            writer.close()
+        except BaseException:
+            writer.mcap.abort()
+            raise
     report.seconds = time.perf_counter() - t0
     return report
 
