@@ -389,7 +389,7 @@ def test_info_is_ros2_bag_info_text(tmp_path):
     assert info_mod.format_size(1023) == '1023 B' and info_mod.format_size(1536) == '1.5 KiB'
     p = run_cli('info', bag / 'b_0.mcap', env=UTC)
     assert p.returncode == 0 and 'ROS Distro:        jazzy' in p.stdout
-    assert 'Files:             b_0.mcap' in p.stdout
+    assert f'Files:             {bag / "b_0.mcap"}\n' in p.stdout
 
 
 def test_split_bag_info(tmp_path):

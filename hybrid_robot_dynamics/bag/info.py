@@ -60,7 +60,12 @@ def info_text(path: str | os.PathLike, warnings: list | None = None) -> str:
         if warnings is not None:
             warnings.extend(bag.warnings)
         meta = bag.metadata
-        names = meta.relative_file_paths if meta else [f.path.name for f in bag.files]
+        if meta is not None:
+            names = meta.relative_file_paths
+        elif path.is_dir():
+            names = [f.path.name for f in bag.files]
+        else:           # one file: rosbag2's MCAP plugin shows the path as given
+            names = [str(path)]
         start, end = bag.time_range()
         topics = list(bag.topics.values())
         services = list(bag.services.values())
