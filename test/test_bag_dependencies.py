@@ -48,16 +48,15 @@ def test_package_xml_carries_mcap_through_mcap_ros2_support():
 
 
 def test_no_mcap_format_rules_written_by_hand():
-    """Magic, opcodes and CRC checks come from the mcap library; the package's only own CRC is
-    the bulk writer's chunk CRC (the CRC-32 of the uncompressed records, as the format
-    defines it), and the only record layouts it spells out are the Message and Message Index
-    heads it packs and unpacks in bulk."""
+    """Magic, opcodes and CRCs come from the mcap library (the bulk writer leaves its CRCs at
+    0 and relies on the compressor's frame checksum); the only record layouts the package
+    spells out are the Message and Message Index heads it packs and unpacks in bulk."""
     src = {f.name: f.read_text() for f in BAG.glob('*.py')}
     for name, text in src.items():
         assert 'MCAP0\\r\\n' not in text and "b'\\x89MCAP" not in text, name
         assert not re.search(r'^OP_[A-Z_]+\s*=', text, re.M), name
         assert not re.search(r"\['op'\]\s*=\s*\d", text), name
         assert not re.search(r'op\s*==\s*0x[0-9a-fA-F]+', text), name
-    crcs = {n: t.count('crc32(') for n, t in src.items() if 'crc32(' in t}
-    assert crcs == {'writer.py': 1}, crcs
+    crcs = {n: t.count('crc32') for n, t in src.items() if 'crc32' in t or 'zlib' in t}
+    assert crcs == {}, crcs
     assert 'validate_crcs=True' in src['reader.py'] and 'validate_crc=True' in src['reader.py']

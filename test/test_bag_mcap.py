@@ -580,3 +580,30 @@ def test_channels_first_defined_inside_later_chunks(tmp_path):
     assert got == msgs
     assert {n: t.message_count for n, t in r.topics.items()} == {'/a': 20, '/b': 20}
     assert _ours(f, ['/b'])[0] == [m for m in msgs if m[0] == '/b']
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4'])
+def test_bulk_writer_chunks_carry_a_checked_checksum(tmp_path, compression):
+    """The bulk writer (process) leaves the MCAP chunk CRC at 0 and compresses with a frame
+    checksum: one flipped bit anywhere in a chunk's data is refused, never read silently."""
+    from hybrid_robot_dynamics.bag.writer import BagWriter
+    d = tmp_path / 'bulk'
+    w = BagWriter(d, compression=compression, bulk=True, chunk_size=4000)
+    t = w.add_topic('/chatter', 'std_msgs/msg/String')
+    for i in range(400):
+        w.write(t, 100 + i, b'\x00\x01\x00\x00' + struct.pack('<I', 6) + f'm{i:04d}'.encode()
+                + b'\x00')
+    w.close()
+    f = d / 'bulk_0.mcap'
+    start, end = _chunk_ends(f)[1]
+    data = f.read_bytes()
+    flipped = 0
+    for pos in range(start + 60, end, max(1, (end - start - 60) // 40)):
+        bad = bytearray(data)
+        bad[pos] ^= 0x10
+        g = tmp_path / 'bad.mcap'
+        g.write_bytes(bytes(bad))
+        with pytest.raises(BagFormatError, match='chunk at byte'):
+            _ours(g)
+        flipped += 1
+    assert flipped >= 30

@@ -13,9 +13,10 @@ Two MCAP writers sit under :class:`BagWriter`:
   Index, Metadata, Metadata Index, Statistics, Data End, Summary Offset, Footer) is built with
   the library's record types (``mcap.records``). The exception is a chunk's Message Index
   records, which are packed with numpy from the block's (log time, offset) pairs:
-  through the library's record type they cost a Python object per message. The chunk CRC is
-  the CRC-32 of the uncompressed records, as the format defines it; the summary is written
-  without a CRC (0: "not computed").
+  through the library's record type they cost a Python object per message. The chunk and
+  summary CRCs are left at 0 ("not computed", as the format allows); a compressed chunk carries
+  the compressor's own content checksum instead (zstd's or lz4's frame checksum, checked
+  whenever the chunk is decompressed).
 
 Writes go straight to the file descriptor. A write that fails (a full disk) cuts the file back
 to the end of the last complete write, so the records before stay whole and readable, and
@@ -26,7 +27,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -204,10 +204,14 @@ class BlockMcap(_Counts):
         super().__init__()
         if compression == 'zstd':
             import zstandard
-            self._compress = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
+            self._compress = zstandard.ZstdCompressor(level=ZSTD_LEVEL,
+                                                      write_checksum=True).compress
         elif compression == 'lz4':
             import lz4.frame
-            self._compress = lz4.frame.compress
+
+            def lz4_compress(data: bytes) -> bytes:
+                return lz4.frame.compress(data, content_checksum=True)
+            self._compress = lz4_compress
         elif compression == '':
             self._compress = None
         else:
@@ -319,7 +323,7 @@ class BlockMcap(_Counts):
         comp = self._compress(raw) if self._compress else raw
         start, end = (ch.start, ch.end) if ch.n else (0, 0)
         chunk = Chunk(compression=self.compression, data=comp, message_start_time=start,
-                      message_end_time=end, uncompressed_crc=zlib.crc32(raw),
+                      message_end_time=end, uncompressed_crc=0,
                       uncompressed_size=len(raw))
         chunk_rec = self._bytes(chunk)
         chunk_start = self._sink.tell()
