@@ -22,6 +22,8 @@ from .errors import ParameterError
 DOUBLE = 'double'
 DOUBLE_ARRAY = 'double_array'
 STRING = 'string'
+INTEGER = 'integer'
+BOOL = 'bool'
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,8 @@ class ParamSpec:
         """The valid range in words, for messages and descriptors."""
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.type == BOOL:
+            return 'true or false'
         parts = []
         if self.low is not None:
             parts.append(f'{">" if self.low_open else ">="} {self.low:g}')
@@ -118,11 +122,13 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
               'gravitational acceleration in the base frame', length=3),
     ParamSpec('limits.stroke_min', DOUBLE_ARRAY, [0.0], 'm',
               'lowest allowed actuator displacement lambda, shared (1 value) or per leg A..F '
-              '(6 values); 0 means no bound beyond the cylinder (lambda >= -l1)',
-              length=(1, 6)),
+              '(6 values); 0 means no bound beyond the cylinder (lambda >= -l1); a nonzero '
+              'bound must be below the leg\'s limits.stroke_max (equal nonzero bounds, an '
+              'empty stroke, are refused)', length=(1, 6)),
     ParamSpec('limits.stroke_max', DOUBLE_ARRAY, [0.0], 'm',
               'highest allowed actuator displacement lambda, shared or per leg; 0 means no '
-              'bound beyond the cylinder (lambda <= l2 - l1)', length=(1, 6)),
+              'bound beyond the cylinder (lambda <= l2 - l1); both 0 means no stroke limit',
+              length=(1, 6)),
     ParamSpec('limits.max_speed', DOUBLE_ARRAY, [0.0], 'm/s',
               'largest allowed actuator speed |v|, shared or per leg; 0 means no limit',
               low=0.0, length=(1, 6)),
@@ -135,12 +141,22 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
               'below 1e-6 are always refused as singular)', low=0.0),
 )
 
+MAX_POINTS_DEFAULT = 20
+"""Default of ``max_points``. Measured on the 2-core development machine (shared): a
+setpoint with several points costs about 1 ms whatever its length (about 0.6 ms the batch
+library call, 0.15 ms decoding and checking, the rest the outputs); its points add about
+5 us each once their layout is known and about 40 us each the first time a layout is seen
+(the CDR walk). 20 points keep what the points add within one 1 ms control period (1 kHz)
+in both cases."""
+
 NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('base_frame', STRING, 'base_link', '',
               'frame id setpoints must carry and outputs are expressed in', read_only=True),
     ParamSpec('input_timeout_s', DOUBLE, 0.1, 's',
-              'time without a valid setpoint after which the node times out', low=0.0,
-              low_open=True),
+              'time without a valid setpoint after which the node times out; the node '
+              'waits at least 10 input periods of the live stream (and at least 0.1 s '
+              'until the period is measured), so static forces never interleave with a '
+              'live stream', low=0.0, low_open=True),
     ParamSpec('on_timeout', STRING, 'stop', '',
               'what to do on timeout: "stop" (publish nothing) or "hold_static" (publish the '
               'static forces at the last valid pose)', choices=('stop', 'hold_static')),
@@ -148,7 +164,30 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'a sample beyond a limit (limits.*): "reject" (publish nothing, diagnostics '
               'ERROR) or "clamp" (forces clamped to limits.max_force, diagnostics WARN)',
               choices=('reject', 'clamp')),
+    ParamSpec('max_points', INTEGER, MAX_POINTS_DEFAULT, '',
+              'most points a setpoint may carry; a longer one is rejected from the CDR length '
+              'of its points before anything is decoded (the default keeps the cost the '
+              'points add to a setpoint within one 1 ms control period)', low=1,
+              high=1_000_000),
 )
+
+SCENARIO_NAMES = ('general', 'vertical_yaw', 'x_roll')
+"""The paper's eq. 5 reference motions (``trajectories.SCENARIOS``; a test checks they agree)."""
+
+PUBLISHER_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('rate_hz', DOUBLE, 1000.0, 'Hz', 'publish rate (the 3 s pass is precomputed: '
+              'at most 30,001 setpoints)', low=0.0, low_open=True, high=10_000.0,
+              read_only=True),
+    ParamSpec('scenario', STRING, 'general', '', 'reference motion (paper eq. 5)',
+              choices=SCENARIO_NAMES, read_only=True),
+    ParamSpec('loop', BOOL, False, '', 'true: play forward and backward forever; false: one '
+              'pass, then idle', read_only=True),
+    ParamSpec('wait_for_subscribers', INTEGER, 0, '', 'matched subscriptions of setpoint to '
+              'wait for before starting', low=0, high=1000, read_only=True),
+    next(p for p in NODE_PARAMETERS if p.name == 'base_frame'),
+)
+"""The parameters of ``setpoint_publisher`` (with ``geometry.module_height`` of the model
+table; ``base_frame`` is the node's)."""
 
 MODEL_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in MODEL_PARAMETERS)
 _SPECS: dict[str, ParamSpec] = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS}
@@ -178,18 +217,22 @@ def defaults(table: Iterable[ParamSpec] = MODEL_PARAMETERS) -> dict[str, Any]:
             for p in table}
 
 
-def coerce(name: str, value: Any) -> Any:
+def coerce(name: str, value: Any, table: Mapping[str, ParamSpec] | None = None) -> Any:
     """Check ``value`` against the declaration of ``name`` and return it in canonical form.
 
     Doubles come back as ``float`` (an ``int`` is accepted and converted), arrays as a
     ``list`` of ``float``, strings as ``str``. Raises :class:`ParameterError` naming the
     parameter and the value for a wrong type, a wrong length, a non-finite number or a value
-    outside the declared range.
+    outside the declared range. ``table`` (name -> spec) is searched first (e.g. the
+    ``setpoint_publisher`` table), then the model and node tables.
     """
-    try:
-        p = spec(name)
-    except ParameterError as err:
-        raise ParameterError(name, value, err.reason) from None
+    if table is not None and name in table:
+        p = table[name]
+    else:
+        try:
+            p = spec(name)
+        except ParameterError as err:
+            raise ParameterError(name, value, err.reason) from None
     if p.type == STRING:
         if not isinstance(value, str):
             raise ParameterError(name, value, f'expected a string, {p.range_text()}')
@@ -198,6 +241,25 @@ def coerce(name: str, value: Any) -> Any:
         return value
     if p.type == DOUBLE:
         return _check_number(p, name, value)
+    if p.type == BOOL:
+        if not isinstance(value, bool):
+            raise ParameterError(name, value, 'expected true or false, got '
+                                 + type(value).__name__)
+        return value
+    if p.type == INTEGER:
+        if isinstance(value, bool) or not isinstance(value, int):
+            try:
+                import numpy as np
+                ok = isinstance(value, np.integer)
+            except ImportError:  # pragma: no cover - numpy is a hard dependency
+                ok = False
+            if not ok:
+                raise ParameterError(name, value, 'expected an integer, got '
+                                     + type(value).__name__)
+        x = int(value)
+        if (p.low is not None and x < p.low) or (p.high is not None and x > p.high):
+            raise ParameterError(name, value, f'must be {p.range_text()}')
+        return x
     # DOUBLE_ARRAY
     if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
         raise ParameterError(name, value, f'expected an array of {p.length} numbers')
@@ -278,50 +340,50 @@ def load_params_file(path: str, node_name: str = 'inverse_dynamics') -> dict[str
     """Read a ROS 2 params file and return the validated model parameters (defaults updated
     with the file's values). Node parameters in the file are checked but not returned.
 
-    Raises :class:`ParameterError` naming the file and the parameter for anything bad.
+    The file is read through :mod:`.safe_yaml` (bounded size, no aliases or anchors). Raises
+    :class:`ParameterError` naming the file and the parameter for anything bad; an unknown
+    name gets the closest declared one.
     """
-    import yaml  # local import: only file loading needs it
+    from . import safe_yaml  # local import: only file loading needs YAML
 
     try:
-        with open(path, encoding='utf-8') as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as err:
-        raise ParameterError(str(path), None, f'cannot read params file: {err.strerror}') \
-            from err
-    except yaml.YAMLError as err:
-        raise ParameterError(str(path), None, f'not valid YAML: {_yaml_problem(err)}') \
-            from err
+        doc = safe_yaml.load_file(path)
+    except safe_yaml.YamlError as err:
+        raise ParameterError(str(path), None, _without_source(str(err), str(path))) from None
     flat = flatten_params_yaml(doc, str(path), node_name)
     model_over = {}
     for name, value in flat.items():
-        coerce(name, value)  # unknown names and bad node values fail here, too
+        try:
+            coerce(name, value)  # unknown names and bad node values fail here, too
+        except ParameterError as err:
+            raise ParameterError(err.field, err.value, f'{err.reason} (in {path})') from None
         if name in MODEL_PARAMETER_NAMES:
             model_over[name] = value
     return merge(defaults(), model_over)
 
 
 def parse_override(text: str) -> tuple[str, Any]:
-    """Parse one ``NAME:=VALUE`` override as ``--ros-args -p`` does (YAML value syntax).
+    """Parse one ``NAME:=VALUE`` override as ``--ros-args -p`` does (YAML value syntax, read
+    through :mod:`.safe_yaml`: no aliases or anchors).
 
     ``-p inertia.cylinder_mass:=2`` gives 2 (later coerced to 2.0), ``-p gravity:=[0, 0,
     -1.62]`` a list, ``-p inertia.reference:=com`` a string.
     """
-    import yaml
+    from . import safe_yaml
 
     name, sep, raw = text.partition(':=')
     if not sep or not name:
         raise ParameterError(text, text, 'expected NAME:=VALUE')
+    name = name.strip()
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ''
-    except yaml.YAMLError as err:
-        raise ParameterError(name, raw, f'cannot parse value: {_yaml_problem(err)}') from err
-    return name.strip(), value
+        value = safe_yaml.loads(raw, source=name) if raw.strip() else ''
+    except safe_yaml.YamlError as err:
+        raise ParameterError(name, raw, 'cannot parse value: '
+                             + _without_source(str(err), name)) from None
+    return name, value
 
 
-def _yaml_problem(err) -> str:
-    """A YAML error in one line: what is wrong and where."""
-    mark = getattr(err, 'problem_mark', None)
-    problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
-    if mark is not None:
-        return f'{problem} at line {mark.line + 1}, column {mark.column + 1}'
-    return problem
+def _without_source(message: str, source: str) -> str:
+    """A :class:`safe_yaml.YamlError` message without its leading ``source: ``."""
+    prefix = f'{source}: '
+    return message[len(prefix):] if message.startswith(prefix) else message

@@ -16,7 +16,7 @@ import pytest
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics, inverse_dynamics_one, scenario_state
-from hybrid_robot_dynamics.ros import conversions as conv
+import msg_helpers as conv
 from ros_helpers import MODEL, SAMPLES, TIMES, WAIT_S, close, diag_value
 
 
@@ -201,3 +201,58 @@ def test_diagnostics_content(link):
     # the test stamps are ~1000 s after the epoch: old stamps are reported, not rejected
     assert float(diag_value(diag, 'input age (s)')) > 1e8
     assert diag.status[0].name.startswith('inverse_dynamics')
+
+
+def test_max_points_rejected_from_the_count(link):
+    """A setpoint with more points than max_points (its default) is rejected, naming points
+    and the count; one with max_points points is computed; a parameter set changes the
+    bound."""
+    import numpy as np
+
+    from hybrid_robot_dynamics.params import spec
+    limit = spec('max_points').default
+    t = np.linspace(0.0, 3.0, limit + 1)
+    state = scenario_state('general', t, MODEL.h)
+    msg = conv.setpoint_message(conv.state_points(state, MODEL.h, times=t), 'base_link',
+                                link.stamp())
+    diag = link.reject(msg, 'points')
+    assert f'{limit + 1} points' in diag_value(diag, 'last rejection reason')
+    assert diag_value(diag, 'last rejection value') == str(limit + 1)
+    ok = conv.setpoint_message(conv.state_points(state.slice(slice(0, limit)), MODEL.h,
+                                                 times=t[:limit]), 'base_link', link.stamp())
+    forces, _, _ = link.exchange(ok)
+    close(forces.data, inverse_dynamics_one(MODEL, *(getattr(state, f)[0] for f in
+                                                     state.FIELDS)).force, what='point 0')
+
+
+def test_max_points_is_a_live_parameter(link):
+    """``ros2 param set /inverse_dynamics max_points 2``: a 3-point setpoint is then rejected;
+    0 is refused naming the parameter, a double by the parameter's static type."""
+    import numpy as np
+    from rclpy.parameter import Parameter
+
+    client = rh.attach_parameter_client(link)
+
+    def set_(value):
+        res = link.side.call(client.set_parameters([Parameter('max_points', value=value)]),
+                             what='set max_points')
+        return res.results[0]
+
+    t = np.linspace(0.0, 3.0, 3)
+    state = scenario_state('general', t, MODEL.h)
+    try:
+        assert set_(2).successful
+        r = set_(0)
+        assert not r.successful and 'max_points' in r.reason, r.reason
+        assert not set_(2.5).successful  # rclpy's static typing
+        msg = conv.setpoint_message(conv.state_points(state, MODEL.h, times=t), 'base_link',
+                                    link.stamp())
+        diag = link.reject(msg, 'points')
+        assert 'max_points = 2' in diag_value(diag, 'last rejection reason')
+    finally:
+        from hybrid_robot_dynamics.params import spec
+        assert set_(spec('max_points').default).successful
+    forces, _, _ = link.exchange(conv.setpoint_message(
+        conv.state_points(state, MODEL.h, times=t), 'base_link', link.stamp()))
+    close(forces.data, inverse_dynamics_one(MODEL, *(getattr(state, f)[0] for f in
+                                                     state.FIELDS)).force, what='point 0')

@@ -3,7 +3,9 @@ clean shutdown on SIGINT / SIGTERM, idle and under a 1 kHz stream, with no trace
 
 from __future__ import annotations
 
+import random
 import signal
+import time
 
 import pytest
 from rcl_interfaces.msg import ParameterType
@@ -100,3 +102,70 @@ def test_bad_params_file_stops_with_one_line(tmp_path, body, words):
     assert len(fatal) == 1, out + err
     for w in words:
         assert w in fatal[0], f'{w!r} not in {fatal[0]!r}'
+
+
+def importing_numpy(pid: int) -> bool:
+    """Whether process ``pid`` has loaded numpy's extension: it is past the interpreter's own
+    start and importing its dependencies (before that moment no program can handle a
+    signal: the system's default action applies)."""
+    try:
+        with open(f'/proc/{pid}/maps', encoding='utf-8', errors='replace') as fh:
+            return '_multiarray_umath' in fh.read()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize('exe, starts', [('inverse_dynamics_node', 24),
+                                         ('setpoint_publisher', 8)])
+def test_signal_during_start_up_exits_cleanly(exe, starts):
+    """SIGINT / SIGTERM at seeded delays over the first 0.3 s of start-up (imports of numpy
+    and rclpy, rclpy.init, node construction, the first spins): every run exits 0 without a
+    traceback. A signal is not sent before the process has begun importing numpy."""
+    rng = random.Random(20260815)
+    runs = []
+    for i in range(starts):
+        sig = (signal.SIGINT, signal.SIGTERM)[i % 2]
+        delay = rng.uniform(0.0, 0.3)
+        t0 = time.monotonic()
+        proc = rh.Process(exe)
+        rh.wait_until(lambda p=proc: importing_numpy(p.proc.pid) or not p.alive(), 10.0,
+                      'the node to begin importing numpy', poll=0.001)
+        sent = max(delay, time.monotonic() - t0)
+        time.sleep(max(0.0, t0 + delay - time.monotonic()))
+        proc.proc.send_signal(sig)
+        rc = proc.wait(rh.START_TIMEOUT_S)
+        out, err = proc.output()
+        runs.append((sig.name, round(sent, 3), rc))
+        assert rc == 0 and 'Traceback' not in out + err, \
+            f'{sig.name} after {sent:.3f} s: exit status {rc}\n{out}\n{err}\n' \
+            f'(runs so far: {runs})'
+
+
+def fatal_line(proc) -> str:
+    rc = proc.wait(rh.START_TIMEOUT_S)
+    out, err = proc.output()
+    assert rc != 0, f'the node started (exit status {rc})\n{out}\n{err}'
+    assert 'Traceback' not in out + err, out + err
+    fatal = [line for line in (out + err).splitlines() if 'cannot start' in line]
+    assert len(fatal) == 1, out + err
+    return fatal[0]
+
+
+@pytest.mark.parametrize('how', ['params_file', 'dash_p'])
+def test_misspelled_parameter_is_refused(tmp_path, how):
+    if how == 'params_file':
+        path = write_params(tmp_path, '    inertia:\n      cylinder_mas: 2.0\n')
+        ros_args = ('--params-file', str(path))
+    else:
+        ros_args = ('-p', 'inertia.cylinder_mas:=2.0')
+    line = fatal_line(rh.Process('inverse_dynamics_node', ros_args=ros_args))
+    assert "'inertia.cylinder_mas'" in line or 'inertia.cylinder_mas:' in line, line
+    assert "did you mean 'inertia.cylinder_mass'" in line, line
+
+
+def test_rclpy_parameters_are_accepted(side, tmp_path):
+    path = write_params(tmp_path, '    use_sim_time: false\n'
+                                  '    start_type_description_service: true\n')
+    proc = rh.Process('inverse_dynamics_node', ros_args=('--params-file', str(path)))
+    wait_node(side, 'inverse_dynamics', proc)
+    rh.assert_clean_exit(proc, proc.stop())

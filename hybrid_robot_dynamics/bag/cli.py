@@ -100,6 +100,7 @@ def _process(args) -> int:
                                       setpoint_topic=args.setpoint_topic, csv=args.csv,
                                       base_frame=base_frame, stderr=sys.stderr,
                                       on_violation=node.get('limits.on_violation', 'reject'),
+                                      max_points=node.get('max_points'),
                                       inputs=(args.params,) if args.params else ())
     except ERRORS as err:
         raise _cli_error(err) from err
@@ -111,7 +112,7 @@ def _process(args) -> int:
 
 
 def setpoint_default_frame() -> str:
-    from .setpoint import DEFAULT_BASE_FRAME
+    from ..interface import BASE_FRAME_DEFAULT as DEFAULT_BASE_FRAME
     return DEFAULT_BASE_FRAME
 
 

@@ -7,7 +7,10 @@
   wrong-typed override into one :class:`ParameterError` naming the parameter;
 * :func:`integers_to_doubles` -- the pre-set parameters callback's conversion (``ros2 param set
   /inverse_dynamics inertia.cylinder_mass 2`` is taken as 2.0); bools and strings are left
-  alone so the parameter's static type refuses them.
+  alone so the parameter's static type refuses them;
+* :func:`refuse_unknown_overrides` -- a params-file or ``-p`` name the node does not declare
+  is an error naming it and the closest declared name (a misspelling must not leave the
+  default in force unnoticed).
 """
 
 from __future__ import annotations
@@ -15,17 +18,19 @@ from __future__ import annotations
 import sys
 from typing import Any, Iterable
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
 from ..errors import ParameterError
-from ..params import DOUBLE, DOUBLE_ARRAY, STRING, ParamSpec
+from ..params import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamSpec, unknown_reason
 
 _ROS_TYPE = {
     DOUBLE: Parameter.Type.DOUBLE,
     DOUBLE_ARRAY: Parameter.Type.DOUBLE_ARRAY,
     STRING: Parameter.Type.STRING,
+    INTEGER: Parameter.Type.INTEGER,
+    BOOL: Parameter.Type.BOOL,
 }
 
 _TYPE_WORD = {
@@ -61,6 +66,10 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
             from_value=float(spec.low) if spec.low is not None else -sys.float_info.max,
             to_value=float(spec.high) if spec.high is not None else sys.float_info.max,
             step=0.0)]
+    if spec.type == INTEGER and (spec.low is not None or spec.high is not None):
+        d.integer_range = [IntegerRange(
+            from_value=int(spec.low) if spec.low is not None else -2 ** 63,
+            to_value=int(spec.high) if spec.high is not None else 2 ** 63 - 1, step=1)]
     return d
 
 
@@ -121,7 +130,9 @@ def declare_table(node, table: Iterable[ParamSpec]) -> dict[str, Any]:
         except InvalidParameterTypeException:
             want = {DOUBLE: 'a double (write e.g. 2.0)',
                     DOUBLE_ARRAY: f'an array of {spec.length} doubles (write e.g. [0.0, 1.0])',
-                    STRING: f'a string, {spec.range_text()}'}[spec.type]
+                    STRING: f'a string, {spec.range_text()}',
+                    INTEGER: f'an integer, {spec.range_text()}',
+                    BOOL: 'true or false'}[spec.type]
             raise ParameterError(spec.name, given.value if given is not None else None,
                                  f'expected {want}, got {describe_type(given)} in the '
                                  'parameter overrides (params file or -p)') from None
@@ -130,3 +141,18 @@ def declare_table(node, table: Iterable[ParamSpec]) -> dict[str, Any]:
                                  f'must be {spec.range_text()} ({err})') from None
         values[spec.name] = p.value
     return values
+
+
+def refuse_unknown_overrides(node, known: Iterable[str]) -> None:
+    """Raise :class:`ParameterError` for the first override of ``node`` (params file or
+    ``-p``) that names no parameter declared on it -- neither one of ``known`` (call after
+    declaring them) nor one of rclpy's own (``use_sim_time``,
+    ``start_type_description_service``). The reason gives the closest of ``known`` and
+    ``use_sim_time``."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    unknown = sorted(n for n in overrides if not node.has_parameter(n))
+    if unknown:
+        name = unknown[0]
+        more = f' (and {len(unknown) - 1} more unknown)' if len(unknown) > 1 else ''
+        raise ParameterError(name[:200], None,
+                             unknown_reason(name, [*known, 'use_sim_time']) + more)
