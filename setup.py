@@ -37,9 +37,11 @@ setup(
     # and SIGTERM before the heavy imports (hybrid_robot_dynamics.ros.runtime takes them).
     scripts=['scripts/inverse_dynamics_node', 'scripts/setpoint_publisher'],
     cmdclass={'build_scripts': BuildScripts},
-    install_requires=['setuptools', 'numpy', 'pyyaml'],
+    # mcap: the bag verbs' MCAP reader/writer; zstandard, lz4: chunk compression (imported
+    # by mcap and by the bulk writer).
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'mcap', 'zstandard', 'lz4'],
     # Not tests_require: colcon test / setuptools reject it nowadays.
-    extras_require={'test': ['pytest', 'hypothesis']},
+    extras_require={'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'rosbags']},
     zip_safe=True,
     maintainer='hybrid_robot_dynamics maintainers',
     maintainer_email='maintainers@example.com',

@@ -30,8 +30,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from hybrid_robot_dynamics.bag.writer import (MESSAGE_OPCODE, BagWriter,  # noqa: E402
+                                              message_block_dtype)
 from hybrid_robot_dynamics.codec import setpoint  # noqa: E402
-from hybrid_robot_dynamics.bag.writer import BagWriter, message_block_dtype  # noqa: E402
 from hybrid_robot_dynamics.model import default_model  # noqa: E402
 from hybrid_robot_dynamics.trajectories import scenario_state  # noqa: E402
 
@@ -44,7 +45,7 @@ def make_setpoint_bag(path: Path, n: int) -> Path:
     model = default_model()
     cycle = 3 * RATE_HZ
     state = scenario_state('general', np.arange(cycle) / RATE_HZ, model.h)
-    w = BagWriter(path)
+    w = BagWriter(path, bulk=True)
     topic = w.add_topic('/setpoint', setpoint.SETPOINT_TYPE)
     mc = w.mcap
     probe = setpoint.encode_setpoints(np.zeros(1, dtype=np.int64), state.slice(slice(0, 1)),
@@ -66,7 +67,7 @@ def make_setpoint_bag(path: Path, n: int) -> Path:
         rows[:, 4:8] = sec
         rows[:, 8:12] = nsec
         blk = np.empty(b - a, dtype=rec)
-        blk['op'] = 5
+        blk['op'] = MESSAGE_OPCODE
         blk['len'] = probe.shape[1] + 22
         blk['channel'] = topic.channel_id
         blk['seq'] = mc.next_sequences(topic.channel_id, b - a)
@@ -84,6 +85,20 @@ def raw_rate(mcap_file: Path, limit: int) -> tuple[float, int]:
     t = time.perf_counter()
     with open(mcap_file, 'rb') as fh:
         for _ in make_reader(fh).iter_messages():
+            n += 1
+            if n >= limit:
+                break
+    return n / (time.perf_counter() - t), n
+
+
+def play_read_rate(bag: Path, limit: int) -> tuple[float, int]:
+    """Messages per second through ``BagReader.iter_messages`` (what ``play`` reads, in
+    log-time order; no publishing)."""
+    from hybrid_robot_dynamics.bag.reader import BagReader
+    n = 0
+    t = time.perf_counter()
+    with BagReader(bag) as r:
+        for _ in r.iter_messages(['/setpoint']):
             n += 1
             if n >= limit:
                 break
@@ -212,6 +227,9 @@ def main() -> None:
         raw, n_raw = raw_rate(bag / f'{bag.name}_0.mcap', min(n, 1_000_000))
         print(f'raw MCAP records (mcap library iter_messages, no decoding): {raw:,.0f}/s '
               f'over {n_raw} messages', flush=True)
+        play_rate, n_play = play_read_rate(bag, min(n, 1_000_000))
+        print(f'play read path (BagReader.iter_messages, log-time order): {play_rate:,.0f} '
+              f'messages/s over {n_play} messages', flush=True)
         dec, n_dec = rclpy_rate(bag, min(n, 50_000))
         print(f'rclpy deserialize_message per message: {dec:,.0f}/s '
               f'({1e6 / dec:.1f} us) over {n_dec} messages', flush=True)
@@ -222,6 +240,7 @@ def main() -> None:
         print(json.dumps({'setpoints': n, 'process_seconds': round(dt, 3),
                           'process_setpoints_per_s': round(process_rate),
                           'raw_records_per_s': round(raw), 'rclpy_decode_per_s': round(dec),
+                          'play_read_per_s': round(play_rate),
                           'record_drops': rb['drops'],
                           'record_messages_per_topic': rb['sent_per_topic']}))
     finally:

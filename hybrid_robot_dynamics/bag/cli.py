@@ -12,9 +12,10 @@ import sys
 from typing import Sequence
 
 from ..msgtypes import MessageTypeError
+from ..outputs import OutputError
 from .errors import BagError
 
-ERRORS = (BagError, MessageTypeError)
+ERRORS = (BagError, MessageTypeError, OutputError)
 """What the verbs turn into one line on stderr and exit status 2."""
 
 
@@ -55,9 +56,14 @@ def node_settings(params_file: str | None, overrides: Sequence[str]
     node_names = {p.name for p in params.NODE_PARAMETERS}
     node: dict = {}
     if params_file:
-        import yaml
-        with open(params_file, encoding='utf-8') as fh:
-            flat = params.flatten_params_yaml(yaml.safe_load(fh), str(params_file))
+        from .. import safe_yaml
+        from ..errors import ParameterError
+        try:
+            doc = safe_yaml.load_file(params_file)
+        except safe_yaml.YamlError as err:
+            raise ParameterError(str(params_file), None,
+                                 str(err).removeprefix(f'{params_file}: ')) from None
+        flat = params.flatten_params_yaml(doc, str(params_file))
         node.update({n: params.coerce(n, v) for n, v in flat.items() if n in node_names})
     model_texts = []
     for text in overrides:
@@ -72,22 +78,30 @@ def node_settings(params_file: str | None, overrides: Sequence[str]
 def _process(args) -> int:
     from ..cli import CliError, load_model
     from . import process
+    from ..outputs import check_outputs
+    try:   # before any input is read: no output may be, or be inside, an input
+        check_outputs([args.output, args.csv], [args.bag, args.params])
+    except ERRORS as err:
+        raise _cli_error(err) from err
     model_texts, node = node_settings(None, args.overrides)
-    model = load_model(args.params, model_texts)  # reports a bad params file in one line
-    if args.params:
+    if args.params:   # the bounded reader first: a hostile file is refused before anything
         node = {**node_settings(args.params, ())[1], **node}
+    model = load_model(args.params, model_texts)  # reports a bad params file in one line
     base_frame = node.get('base_frame', setpoint_default_frame())
     if args.base_frame is not None:
         if 'base_frame' in node and node['base_frame'] != args.base_frame:
             raise CliError(f'--base-frame {args.base_frame!r} contradicts base_frame = '
                            f'{node["base_frame"]!r} (-p or params file): give one')
         base_frame = args.base_frame
+    from ..outputs import exit_on_signals
     try:
-        rep = process.process_bag(args.bag, args.output, model,
-                                  setpoint_topic=args.setpoint_topic, csv=args.csv,
-                                  base_frame=base_frame, stderr=sys.stderr,
-                                  on_violation=node.get('limits.on_violation', 'reject'),
-                                  max_points=node.get('max_points'))
+        with exit_on_signals():
+            rep = process.process_bag(args.bag, args.output, model,
+                                      setpoint_topic=args.setpoint_topic, csv=args.csv,
+                                      base_frame=base_frame, stderr=sys.stderr,
+                                      on_violation=node.get('limits.on_violation', 'reject'),
+                                      max_points=node.get('max_points'),
+                                      inputs=(args.params,) if args.params else ())
     except ERRORS as err:
         raise _cli_error(err) from err
     lines = rep.summary().splitlines()
@@ -105,7 +119,11 @@ def setpoint_default_frame() -> str:
 def _info(args) -> int:
     from . import info
     try:
-        print(info.info_text(args.bag))
+        warnings: list = []
+        text = info.info_text(args.bag, warnings)
+        for line in warnings:
+            print(f'warning: {line}', file=sys.stderr)
+        print(text)
     except ERRORS as err:
         raise _cli_error(err) from err
     return 0

@@ -19,6 +19,7 @@ clamped f) and counts it as clamped. The optional CSV is the exchange format of
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import sys
@@ -40,7 +41,7 @@ from ..model import RobotModel
 from ..params import spec as param_spec
 from .errors import BagExistsError
 from .reader import BagReader
-from .writer import BagWriter, message_block_dtype
+from .writer import MESSAGE_OPCODE, BagWriter, message_block_dtype
 
 SETPOINT_TOPIC = interface.bag_topic(interface.SETPOINT)
 OUTPUT_TOPICS = tuple(interface.bag_topic(t) for t in interface.NODE_OUTPUTS)
@@ -225,7 +226,7 @@ class OutputEncoder:
                 ('s', self.t_s, self.rec_s, enc.joint_states(stamp, lam, vel, force)),
                 ('l', self.t_l, self.rec_l, enc.lock_torques(stamp, lock))):
             sub = blk[key]
-            sub['op'] = 5
+            sub['op'] = MESSAGE_OPCODE
             sub['len'] = rec['data'].shape[0] + 22
             sub['channel'] = topic.channel_id
             sub['seq'] = mc.next_sequences(topic.channel_id, n)
@@ -269,39 +270,46 @@ class Progress:
             self.stream.flush()
 
 
-def temporary_path(target: Path) -> Path:
-    return target.with_name(f'.{target.name}.partial-{os.getpid()}')
-
-
 def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotModel, *,
                 setpoint_topic: str = SETPOINT_TOPIC, csv: str | None = None,
                 base_frame: str = interface.BASE_FRAME_DEFAULT, stderr: TextIO = sys.stderr,
                 progress: bool | None = None, compression: str = 'zstd',
                 csv_writer: Callable | None = None,
-                on_violation: str = 'reject', max_points: int | None = None) -> ProcessReport:
+                on_violation: str = 'reject', max_points: int | None = None,
+                inputs: tuple = ()) -> ProcessReport:
     """Process ``bag`` into the bag ``output`` (see the module docstring); ``on_violation``
     is the node parameter ``limits.on_violation`` (``'reject'`` | ``'clamp'``), ``max_points``
-    the node parameter of that name (its default if None). Raises
-    :class:`~.errors.BagError` (or :class:`~..errors.HybridRobotError`) on failure, leaving
-    nothing at ``output``."""
+    the node parameter of that name (its default if None); ``inputs`` names further input
+    files (a params file) that no output may be or be inside. Raises
+    :class:`~.errors.BagError`, :class:`~..outputs.OutputError` (or
+    :class:`~..errors.HybridRobotError`) on failure, leaving nothing at ``output`` or
+    ``csv``: the outputs are written to fresh temporaries beside them and renamed at the
+    end; the temporaries go on every failure, SIGINT and SIGTERM included (under
+    :func:`..outputs.exit_on_signals`)."""
+    from ..outputs import atomic_dir, atomic_path, check_outputs
     from ..params import coerce
     on_violation = coerce('limits.on_violation', on_violation)
     max_points = coerce('max_points', param_spec('max_points').default
                         if max_points is None else max_points)
     t0 = time.perf_counter()
     target = Path(output)
-    if target.exists():
+    check_outputs([target, csv], [bag, *inputs])
+    if target.exists() or target.is_symlink():
         raise BagExistsError(f'{target}: exists already, not overwriting')
-    if csv is not None and Path(csv).exists() and Path(csv).is_dir():
+    if csv is not None and Path(csv).is_dir():
         raise BagExistsError(f'{csv}: is a directory')
-    with BagReader(bag) as reader:
+    with BagReader(bag) as reader, contextlib.ExitStack() as outputs:
         topic = reader.topic(setpoint_topic, interface.SETPOINT.type)
+        for line in reader.warnings:
+            print(f'warning: {line}', file=stderr, flush=True)
         report = ProcessReport(str(bag), topic.name, str(target), csv=csv)
-        tmp = temporary_path(target)
-        writer = BagWriter(tmp, name=target.name, compression=compression)
+        tmp = outputs.enter_context(atomic_dir(target))
+        csv_tmp = outputs.enter_context(atomic_path(csv)) if csv is not None else None
+        writer = BagWriter(tmp, name=target.name, compression=compression, bulk=True,
+                           create=False)
         try:
             enc = OutputEncoder(writer, base_frame)
-            bar = Progress(topic.message_count, stderr, progress)
+            bar = Progress(reader.expected_count(topic.name), stderr, progress)
             table = [] if csv else None
             pending: list = []
             pending_n = 0
@@ -351,10 +359,10 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
             report.first_rejections.sort()
             report.first_rejections = report.first_rejections[:MAX_REPORTED]
             if table is not None:
-                _write_csv(csv, table, csv_writer)
-            writer.close(rename_to=target)
+                _write_csv(csv_tmp, table, csv_writer)
+            writer.close()
         except BaseException:
-            writer.abort()
+            writer.mcap.abort()
             raise
     report.seconds = time.perf_counter() - t0
     return report
@@ -378,7 +386,9 @@ def _concat(parts: list) -> Setpoints:
                         for f in PlatformState.FIELDS)))
 
 
-def _write_csv(path: str, table: list, csv_writer: Callable | None) -> None:
+def _write_csv(path, table: list, csv_writer: Callable | None) -> None:
+    """The CSV (the exchange columns plus ``tau_lock``) into ``path``, a fresh temporary
+    that :func:`..outputs.atomic_path` renames into place."""
     from .. import report as report_mod
     if table:
         stamp = np.concatenate([s for s, _ in table])
@@ -390,4 +400,13 @@ def _write_csv(path: str, table: list, csv_writer: Callable | None) -> None:
         res = [np.empty((0, 6)) for _ in range(4)]
         lock = np.empty(0)
     t = (stamp // 1_000_000_000).astype(float) + (stamp % 1_000_000_000) * 1e-9
-    (csv_writer or report_mod.write_csv)(str(path), t, *res, extra=[('tau_lock', lock)])
+    if csv_writer is not None:
+        csv_writer(str(path), t, *res, extra=[('tau_lock', lock)])
+        return
+    values = np.hstack([report_mod.csv_table(t, *res) + 0.0, lock.reshape(-1, 1) + 0.0])
+    with open(path, 'w', encoding='ascii', newline='\n') as fh:
+        fh.write(','.join(list(report_mod.CSV_COLUMNS) + ['tau_lock']) + '\n')
+        for row in values:
+            fh.write(','.join('%.17g' % v for v in row) + '\n')
+        fh.flush()
+        os.fsync(fh.fileno())

@@ -8,6 +8,14 @@ receive time (system clock), publish time the publisher's source timestamp. A ti
 pending chunk every ``flush_interval_s`` (default 0.5 s) and rewrites ``metadata.yaml``, so a
 SIGKILL loses at most that much and leaves a readable bag; SIGINT or SIGTERM stops cleanly with
 the file finalised.
+
+The MCAP file is written by the ``mcap`` library's writer; the timer calls its ``flush()``.
+When a write fails (a full disk), recording stops: the file is cut back to its last complete
+record, so every complete chunk stays readable by ``info`` and ``process``; ``metadata.yaml``
+is written for what the file holds if there is room; and one line naming the file is the
+error (exit status 2). Message types are the ones the graph reports, resolved only through
+the ament index (:mod:`..msgtypes`); a refused type stops the recording with one line naming
+it.
 """
 
 from __future__ import annotations
@@ -19,11 +27,15 @@ from typing import Sequence, TextIO
 
 from .. import msgtypes as msgdefs
 from . import layout
-from .writer import BagWriter
+from .errors import BagError
+from .writer import BagWriter, BagWriteError
 
 SUBSCRIPTION_DEPTH = 1000
 """Queue depth of the recorder's subscriptions (room for scheduling hiccups at kHz rates)."""
 DISCOVERY_PERIOD_S = 0.1
+RESERVE_BYTES = 64 * 1024
+"""Disk space held back while recording, given back for the final summary and
+``metadata.yaml`` (also when the disk fills up)."""
 
 
 def _absolute(topic: str) -> str:
@@ -41,8 +53,19 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
     from rclpy.signals import SignalHandlerOptions
 
     wanted = [_absolute(t) for t in topics]
-    writer = BagWriter(output, compression='' if compression == 'none' else compression)
+    writer = BagWriter(output, compression='' if compression == 'none' else compression,
+                       reserve_bytes=RESERVE_BYTES)
     stop = {'flag': False}
+    failure: list = []
+
+    def flush() -> None:
+        if failure:
+            return
+        try:
+            writer.flush()
+        except (BagWriteError, OSError) as err:
+            failure.append(err)
+            stop['flag'] = True
 
     def on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
         stop['flag'] = True
@@ -81,7 +104,14 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
             def callback(data, info, handle=handle, first=first):
                 if stop['flag']:
                     return
-                writer.write(handle, now(), data, int(info.get('source_timestamp', 0)) or None)
+                try:
+                    writer.write(handle, now(), data,
+                                 int(info.get('source_timestamp', 0)) or None)
+                except (BagWriteError, OSError) as err:
+                    if not failure:
+                        failure.append(err)
+                    stop['flag'] = True
+                    return
                 count['n'] += 1
                 if first[0]:
                     first[0] = False
@@ -95,11 +125,18 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
         def discover() -> None:
             for name, types in node.get_topic_names_and_types():
                 if name in wanted and name not in subs and types:
-                    subscribe(name, msgdefs.normalize_type(types[0]))
+                    try:
+                        subscribe(name, msgdefs.normalize_type(types[0]))
+                    except msgdefs.MessageTypeError as err:
+                        if not failure:
+                            failure.append(_TypeRefused(
+                                f'{name}: type {types[0][:200]!r} refused: {err}'))
+                        stop['flag'] = True
+                        return
 
         discover()
         node.create_timer(DISCOVERY_PERIOD_S, discover)
-        node.create_timer(flush_interval_s, writer.flush)
+        node.create_timer(flush_interval_s, flush)
         start = time.monotonic()
         print(f'record: writing {output} (waiting for {", ".join(wanted)})', file=stderr,
               flush=True)
@@ -119,8 +156,39 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
             rclpy.try_shutdown()
             for s, h in old.items():
                 signal.signal(s, h)
-            path = writer.close()
+            if not failure:
+                try:
+                    path = writer.close()
+                except (BagWriteError, OSError) as err:
+                    failure.append(err)
+    if failure:
+        raise _failed(writer, failure[0])
     meta = layout.read_metadata(path)
     print(f'record: wrote {meta.message_count} messages on '
           f'{len(meta.topics)} topic(s) to {path}', file=stderr, flush=True)
     return 0
+
+
+class _TypeRefused(BagError):
+    """A topic's type (as the graph reports it) is not an installed interface."""
+
+
+def _failed(writer: BagWriter, err: Exception) -> BagError:
+    """The one-line error of a recording that stopped on ``err``, after keeping what the
+    file holds (complete chunks) and writing ``metadata.yaml`` for it if there is room."""
+    if isinstance(err, _TypeRefused):
+        try:
+            writer.close()
+        except (BagWriteError, OSError):
+            pass
+        return BagError(f'record: {err}; stopped, the bag {writer.bag_dir} holds what came '
+                        'before')
+    reason = (str(err) if isinstance(err, BagError) else
+              f'{writer.path}: cannot write: {getattr(err, "strerror", None) or err}')
+    try:
+        meta = writer.salvage()
+        kept = (f'kept {meta.message_count} messages in complete chunks; wrote '
+                f'{writer.bag_dir / layout.METADATA_NAME}')
+    except (BagError, OSError) as err2:
+        kept = f'kept the complete chunks; {err2}'
+    return BagError(f'{reason}; recording stopped, {kept}')
