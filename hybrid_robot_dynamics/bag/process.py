@@ -33,8 +33,7 @@ import numpy as np
 from .. import interface
 from ..codec import setpoint as setpoint_codec
 from ..codec.encoder import OutputEncoder as CdrEncoder
-from ..codec.encoder import batch_finite
-from ..dynamics import DynamicsResult, PlatformState, inverse_dynamics
+from ..dynamics import DynamicsResult, PlatformState, inverse_dynamics_status
 from ..errors import HybridRobotError
 from ..limits import check_limits, clamp_forces, has_limits
 from ..model import RobotModel
@@ -121,41 +120,17 @@ class ProcessReport:
 
 
 def compute(model: RobotModel, state) -> tuple[np.ndarray, DynamicsResult, list]:
-    """Inverse dynamics of a batch, skipping samples the library rejects: returns the mask
-    of computed samples, the results of those, and ``[(position, reason)]`` of the others."""
-    n = len(state)
-    names = [f.name for f in dataclasses.fields(DynamicsResult)]
-    out: list = [None] * len(names)
-    ok = np.zeros(n, dtype=bool)
-    rejected = []
-    todo = [(0, n)]
-    while todo:
-        a, b = todo.pop()
-        if a >= b:
-            continue
-        try:
-            r = inverse_dynamics(model, state.slice(slice(a, b)))
-        except HybridRobotError as err:
-            s = err.sample
-            if s is None or not 0 <= s < b - a:
-                rejected.extend((i, _reason(err)) for i in range(a, b))
-                continue
-            rejected.append((a + s, _reason(err)))
-            todo.append((a + s + 1, b))
-            todo.append((a, a + s))
-            continue
-        bad = ~batch_finite(r)
-        for i in np.flatnonzero(bad):
-            rejected.append((a + int(i), 'outputs: not six finite values (nothing published)'))
-        for k, name in enumerate(names):
-            src = np.asarray(getattr(r, name))
-            if out[k] is None:
-                out[k] = np.zeros((n,) + src.shape[1:], dtype=src.dtype)
-            out[k][a:b] = src
-        ok[a:b] = ~bad
-    res = DynamicsResult(*(o[ok] if o is not None else np.zeros((0, 6) if i < 4 else 0)
-                           for i, o in enumerate(out)))
-    return ok, res, sorted(rejected)
+    """Inverse dynamics of a batch in one pass, every sample with its own status
+    (:func:`..dynamics.inverse_dynamics_status`): returns the mask of computed samples, the
+    results of those, and ``[(position, reason)]`` of the others, the reason being the one the
+    node gives for the same sample."""
+    res, status = inverse_dynamics_status(model, state)
+    ok = status.ok
+    rejected = [(i, _reason(err)) for i, err in status.errors()]
+    if not ok.all():
+        res = DynamicsResult(*(np.asarray(getattr(res, f.name))[ok]
+                               for f in dataclasses.fields(DynamicsResult)))
+    return ok, res, rejected
 
 
 def _reason(err: HybridRobotError) -> str:
