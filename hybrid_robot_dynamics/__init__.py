@@ -17,10 +17,11 @@ from .model import LEG_NAMES, RobotModel, build_model, default_model, model_from
 from .trajectories import SCENARIOS, scenario_state, time_grid
 
 __all__ = [
-    'DynamicsResult', 'DynamicsStatus', 'HybridRobotError', 'LEG_NAMES', 'ParameterError', 'PlatformState',
-    'RobotModel', 'SCENARIOS', 'SampleResult', 'SingularConfigurationError', 'StateError',
-    'WorkspaceError', 'build_model', 'default_model', 'inverse_dynamics',
-    'inverse_dynamics_one', 'inverse_dynamics_status', 'model_from_file', 'scenario_state', 'static_forces', 'time_grid',
+    'DynamicsResult', 'DynamicsStatus', 'HybridRobotError', 'LEG_NAMES', 'ParameterError',
+    'PlatformState', 'RobotModel', 'SCENARIOS', 'SampleResult', 'SingularConfigurationError',
+    'StateError', 'WorkspaceError', 'build_model', 'default_model', 'inverse_dynamics',
+    'inverse_dynamics_one', 'inverse_dynamics_status', 'model_from_file', 'scenario_state',
+    'static_forces', 'time_grid',
 ]
 
 __version__ = '0.1.0'

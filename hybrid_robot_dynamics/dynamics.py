@@ -546,8 +546,9 @@ class DynamicsStatus:
     ``code`` (N,) int8: 0 for ok, else the first check the sample fails (index into
     :data:`STATUS_NAMES`); ``index`` (N,) int8: the state field, the leg (0..5) or the block
     (0 legs A-C, 1 legs D-F) the check names, -1 where ok; ``value`` (N,): the value it
-    judged (NaN where ok or meaningless). :meth:`error` gives the same :class:`HybridRobotError` the
-    one-sample path raises for that sample, with the batch's sample index.
+    judged (NaN where ok or meaningless). :meth:`error` gives the same
+    :class:`HybridRobotError` the one-sample path raises for that sample, with the batch's
+    sample index.
     """
 
     code: np.ndarray

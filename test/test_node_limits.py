@@ -1,5 +1,5 @@
-"""Limits and tau_lock on the running node, over real DDS: ``lock_torque`` (WrenchStamped, torque z =
-tau_lock) for every published sample; actuator limits set live through the parameter
+"""Limits and tau_lock on the running node, over real DDS: ``lock_torque`` (WrenchStamped,
+torque z = tau_lock) for every published sample; actuator limits set live through the parameter
 services with ``limits.on_violation`` = ``reject`` (no output, ERROR naming the limit, leg,
 value and bound) and ``clamp`` (forces clamped to ``limits.max_force``, WARN); refused limit
 changes leave the behaviour unchanged; diagnostics carry the margin, the configured

@@ -139,7 +139,8 @@ def test_forces_are_quadratic_in_the_velocities(s):
     f2 = _forces(MODEL, G, 2 * Gd, z, q, 2 * w, z)
     f3 = _forces(MODEL, G, -Gd, z, q, -w, z)
     scale = max(np.abs(f).max() for f in (f0, f1, f2))
-    assert_close(f2 - f0, 4 * (f1 - f0), atol=1e-11 * scale, what='f(2v) - f(0) vs 4 (f(v) - f(0))')
+    assert_close(f2 - f0, 4 * (f1 - f0), atol=1e-11 * scale,
+                 what='f(2v) - f(0) vs 4 (f(v) - f(0))')
     assert_close(f3, f1, atol=1e-11 * scale, what='f(-v) vs f(v)')
 
 
