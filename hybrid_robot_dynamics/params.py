@@ -1,8 +1,9 @@
 """The one declaration table of the robot's parameters, params-file loading and validation.
 
 Every parameter the library (and the ROS node) knows is declared exactly once, in
-:data:`MODEL_PARAMETERS` (the robot model) and :data:`NODE_PARAMETERS` (the node's own
-settings). The params file ``config/hybrid_robot.yaml`` only overrides values; a test checks
+:data:`MODEL_PARAMETERS` (the robot model), :data:`NODE_PARAMETERS` (the node's own
+settings), :data:`SIM_PARAMETERS` (the simulated robot's settings) and
+:data:`CONTROLLER_PARAMETERS` (the reference actuator controller's). The params file ``config/hybrid_robot.yaml`` only overrides values; a test checks
 that its keys equal the declared names. The ROS node builds its parameter descriptors from
 these same tables.
 
@@ -22,6 +23,7 @@ from .errors import ParameterError
 DOUBLE = 'double'
 DOUBLE_ARRAY = 'double_array'
 STRING = 'string'
+BOOL = 'bool'
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,8 @@ class ParamSpec:
 
     def range_text(self) -> str:
         """The valid range in words, for messages and descriptors."""
+        if self.type == BOOL:
+            return 'true or false'
         if self.choices:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         parts = []
@@ -150,16 +154,87 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               choices=('reject', 'clamp')),
 )
 
+SIM_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('sim.timestep', DOUBLE, 1e-4, 's',
+              'physics time step of the simulated robot (MuJoCo); 1e-4 s with RK4 keeps the '
+              'open-loop robot within 1e-4 m of the library\'s motion over 3 s', low=0.0,
+              high=0.01, low_open=True),
+    ParamSpec('sim.integrator', STRING, 'RK4', '',
+              'MuJoCo integrator: "RK4" (4th-order Runge-Kutta, what the open-loop accuracy '
+              'needs), "implicitfast", "implicit" or "Euler" (semi-implicit)',
+              choices=('RK4', 'implicitfast', 'implicit', 'Euler')),
+    ParamSpec('sim.translation_lock', BOOL, True, '',
+              'true: the lower platform only translates (three slide joints, the ideal guide '
+              'the paper assumes); false: it is free and the lower legs\' platform-side U '
+              'joints are modelled as built, so nothing but sim.apply_lock_torque resists '
+              'its yaw'),
+    ParamSpec('sim.apply_lock_torque', BOOL, False, '',
+              'with sim.translation_lock false: apply the given lock torque (the node\'s '
+              'lock_torque, N m about +z) to the lower platform, as a guide would'),
+    ParamSpec('sim.payload_mass', DOUBLE, 0.0, 'kg',
+              'payload on the upper platform, its mass centre at H (the true robot differs '
+              'from the controller\'s model)', low=0.0),
+    ParamSpec('sim.payload_inertia', DOUBLE_ARRAY, [0.0, 0.0, 0.0], 'kg m^2',
+              'payload inertia about H in the upper-platform frame (diagonal)', low=0.0,
+              length=3),
+    ParamSpec('sim.lower_platform_inertia', DOUBLE_ARRAY, [0.4, 0.4, 0.6], 'kg m^2',
+              'central inertia of the lower platform in its frame (diagonal); it matters '
+              'only with sim.translation_lock false, when the platform can yaw', low=0.0,
+              length=3),
+    ParamSpec('sim.max_residual_m', DOUBLE, 1e-3, 'm',
+              'loop-closure residual above which the simulation counts as diverged and stops '
+              'stepping', low=0.0, low_open=True),
+    ParamSpec('sim.lockstep', BOOL, False, '',
+              'false: run in real time; true: advance sim.control_period_s per command '
+              'received (deterministic, as fast as the machine allows)'),
+    ParamSpec('sim.control_period_s', DOUBLE, 1e-3, 's',
+              'control period: how long one command is held (lockstep advances this much '
+              'per command); a whole number of sim.timestep', low=0.0, high=1.0,
+              low_open=True),
+)
+"""The simulated robot's own settings (``hybrid_robot_dynamics.sim``); the robot itself comes
+from :data:`MODEL_PARAMETERS`."""
+
+CONTROLLER_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('kp', DOUBLE_ARRAY, [2.0e4], 'N/m',
+              'stroke gain of the actuator PD, shared (1 value) or per leg A..F (6)', low=0.0,
+              length=(1, 6)),
+    ParamSpec('kd', DOUBLE_ARRAY, [400.0], 'N s/m',
+              'stroke-rate gain of the actuator PD, shared or per leg', low=0.0,
+              length=(1, 6)),
+    ParamSpec('feedforward', BOOL, True, '',
+              'add the inverse-dynamics force f to the PD command'),
+    ParamSpec('max_effort', DOUBLE_ARRAY, [0.0], 'N',
+              'the command is clipped to +-max_effort, shared or per leg; 0 means no clip',
+              low=0.0, length=(1, 6)),
+    ParamSpec('input_timeout_s', DOUBLE, 0.1, 's',
+              'age of the newest reference or measurement after which the inputs are stale',
+              low=0.0, low_open=True),
+    ParamSpec('on_stale', STRING, 'pd_hold', '',
+              'stale inputs: "pd_hold" (PD to the last reference stroke with zero reference '
+              'speed, the last feedforward force kept), "hold_last" (repeat the last '
+              'command) or "zero" (command zero force: the robot falls)',
+              choices=('pd_hold', 'hold_last', 'zero')),
+)
+"""The reference actuator controller's settings (``sim.controller``, ``actuator_controller``).
+Its names may repeat a node parameter's (``input_timeout_s``): it is another node's table."""
+
 MODEL_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in MODEL_PARAMETERS)
-_SPECS: dict[str, ParamSpec] = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS}
+SIM_PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in SIM_PARAMETERS)
+_SPECS: dict[str, ParamSpec] = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS
+                                + SIM_PARAMETERS}
+_CONTROLLER_SPECS: dict[str, ParamSpec] = {p.name: p for p in CONTROLLER_PARAMETERS}
 
 
-def spec(name: str) -> ParamSpec:
-    """The declaration of ``name``; :class:`ParameterError` if no such parameter exists."""
+def spec(name: str, table: Iterable[ParamSpec] | None = None) -> ParamSpec:
+    """The declaration of ``name`` (in ``table``, default: the model, node and sim tables);
+    :class:`ParameterError` if no such parameter exists."""
+    specs = _SPECS if table is None else (
+        _CONTROLLER_SPECS if table is CONTROLLER_PARAMETERS else {p.name: p for p in table})
     try:
-        return _SPECS[name]
-    except KeyError:
-        raise ParameterError(name, None, unknown_reason(name, _SPECS)) from None
+        return specs[name]
+    except (KeyError, TypeError):
+        raise ParameterError(name, None, unknown_reason(name, specs)) from None
 
 
 def unknown_reason(name: str, known: Iterable[str]) -> str:
@@ -178,18 +253,30 @@ def defaults(table: Iterable[ParamSpec] = MODEL_PARAMETERS) -> dict[str, Any]:
             for p in table}
 
 
-def coerce(name: str, value: Any) -> Any:
+def coerce(name: str, value: Any, table: Iterable[ParamSpec] | None = None) -> Any:
     """Check ``value`` against the declaration of ``name`` and return it in canonical form.
 
     Doubles come back as ``float`` (an ``int`` is accepted and converted), arrays as a
-    ``list`` of ``float``, strings as ``str``. Raises :class:`ParameterError` naming the
+    ``list`` of ``float``, strings as ``str``, bools as ``bool`` (only a bool is one).
+    ``table`` selects the declaration table (default: model, node and sim parameters). Raises :class:`ParameterError` naming the
     parameter and the value for a wrong type, a wrong length, a non-finite number or a value
     outside the declared range.
     """
     try:
-        p = spec(name)
+        p = spec(name, table)
     except ParameterError as err:
         raise ParameterError(name, value, err.reason) from None
+    if p.type == BOOL:
+        if not isinstance(value, bool):
+            try:
+                import numpy as np
+                ok = isinstance(value, np.bool_)
+            except ImportError:  # pragma: no cover - numpy is a hard dependency
+                ok = False
+            if not ok:
+                raise ParameterError(name, value, 'expected a bool (true or false), got '
+                                     + type(value).__name__)
+        return bool(value)
     if p.type == STRING:
         if not isinstance(value, str):
             raise ParameterError(name, value, f'expected a string, {p.range_text()}')
@@ -229,13 +316,23 @@ def _check_number(p: ParamSpec, label: str, value: Any, whole: Any = None) -> fl
     return x
 
 
-def merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """``base`` updated with ``overrides``, every override coerced; nothing is applied if any
-    override is bad (the caller's ``base`` is never modified)."""
+def merge(base: Mapping[str, Any], overrides: Mapping[str, Any],
+          table: Iterable[ParamSpec] | None = None) -> dict[str, Any]:
+    """``base`` updated with ``overrides``, every override coerced (against ``table``, see
+    :func:`coerce`); nothing is applied if any override is bad (the caller's ``base`` is never
+    modified)."""
     out = dict(base)
     for name, value in overrides.items():
-        out[name] = coerce(name, value)
+        out[name] = coerce(name, value, table)
     return out
+
+
+def table_values(table: tuple[ParamSpec, ...], overrides: Mapping[str, Any] | None = None
+                 ) -> dict[str, Any]:
+    """The declared defaults of ``table`` updated with ``overrides``, each validated; a name
+    not in ``table`` is an error. Nothing is half-applied: the result exists only if every
+    override is valid."""
+    return merge(defaults(table), overrides or {}, table)
 
 
 def flatten_params_yaml(doc: Any, source: str = 'params file',

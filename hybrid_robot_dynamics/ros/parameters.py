@@ -20,12 +20,13 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.parameter import Parameter
 
 from ..errors import ParameterError
-from ..params import DOUBLE, DOUBLE_ARRAY, STRING, ParamSpec
+from ..params import BOOL, DOUBLE, DOUBLE_ARRAY, STRING, ParamSpec
 
 _ROS_TYPE = {
     DOUBLE: Parameter.Type.DOUBLE,
     DOUBLE_ARRAY: Parameter.Type.DOUBLE_ARRAY,
     STRING: Parameter.Type.STRING,
+    BOOL: Parameter.Type.BOOL,
 }
 
 _TYPE_WORD = {
@@ -121,7 +122,8 @@ def declare_table(node, table: Iterable[ParamSpec]) -> dict[str, Any]:
         except InvalidParameterTypeException:
             want = {DOUBLE: 'a double (write e.g. 2.0)',
                     DOUBLE_ARRAY: f'an array of {spec.length} doubles (write e.g. [0.0, 1.0])',
-                    STRING: f'a string, {spec.range_text()}'}[spec.type]
+                    STRING: f'a string, {spec.range_text()}',
+                    BOOL: 'a bool (true or false)'}[spec.type]
             raise ParameterError(spec.name, given.value if given is not None else None,
                                  f'expected {want}, got {describe_type(given)} in the '
                                  'parameter overrides (params file or -p)') from None
