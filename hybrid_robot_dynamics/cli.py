@@ -92,7 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--plot', metavar='OUT.png')
     sim.set_defaults(func=_simulate)
     from .bag.cli import add_parsers as add_bag_parsers  # record, play, process, info
+    from .sim.cli import add_parser as add_closed_loop_parser  # closed-loop (MuJoCo)
     add_bag_parsers(sub)
+    add_closed_loop_parser(sub)
     return parser
 
 

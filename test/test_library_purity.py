@@ -1,5 +1,6 @@
 """The library layer is plain Python + numpy: importing it never pulls in ROS."""
 
+import ast
 import pathlib
 import re
 import subprocess
@@ -34,3 +35,39 @@ def test_library_sources_do_not_import_rclpy(module):
     text = (PKG / f'{module}.py').read_text(encoding='utf-8')
     assert not ROS_IMPORT.search(text), f'{module}.py imports rclpy'
     assert 'importlib' not in text or 'rclpy' not in text, f'{module}.py may load rclpy'
+
+
+CORE_MODULES = LIBRARY_MODULES + ('limits', 'interface')
+MUJOCO_IMPORT = re.compile(r'^\s*(import\s+mujoco\b|from\s+mujoco\b)', re.MULTILINE)
+SIM_MODULES = ('builder', 'plant', 'controller', 'loop', 'cli')
+
+
+def _loaded(code: str) -> list[str]:
+    out = subprocess.run([sys.executable, '-c', code + '; import sys; print(repr(sorted('
+                          'm for m in sys.modules if m.split(".")[0] in ("mujoco", "rclpy"))))'],
+                         cwd=str(REPO), capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode == 0, out.stderr
+    return ast.literal_eval(out.stdout.strip().splitlines()[-1])
+
+
+def test_the_core_library_and_the_cli_never_import_mujoco():
+    imports = '; '.join(['import hybrid_robot_dynamics']
+                        + [f'import hybrid_robot_dynamics.{m}' for m in CORE_MODULES]
+                        + ['from hybrid_robot_dynamics.cli import build_parser',
+                           'build_parser()'])
+    assert _loaded(imports) == []
+
+
+@pytest.mark.parametrize('module', ('__init__',) + CORE_MODULES)
+def test_core_sources_do_not_import_mujoco(module):
+    text = (PKG / f'{module}.py').read_text(encoding='utf-8')
+    assert not MUJOCO_IMPORT.search(text), f'{module}.py imports mujoco'
+    assert 'importlib' not in text or 'mujoco' not in text, f'{module}.py may load mujoco'
+
+
+def test_the_simulation_imports_mujoco_but_never_rclpy():
+    loaded = _loaded('; '.join(f'import hybrid_robot_dynamics.sim.{m}' for m in SIM_MODULES))
+    assert 'mujoco' in loaded and not [m for m in loaded if m.split('.')[0] == 'rclpy'], loaded
+    for module in SIM_MODULES:
+        text = (PKG / 'sim' / f'{module}.py').read_text(encoding='utf-8')
+        assert not ROS_IMPORT.search(text), f'sim/{module}.py imports rclpy'

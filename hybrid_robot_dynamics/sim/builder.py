@@ -22,7 +22,8 @@ where every joint coordinate is 0; frames and signs are the library's, see
   on the piston and a site on the platform. With the lock, the lower legs' platform-side U
   joints can be connects too (the lock fixes the platform's orientation; only the split of
   indeterminate reaction couples changes). Without the lock, each lower piston carries its
-  true platform-side U joint (a hinge about n, then one about the platform's vertical) ending
+  true platform-side U joint (a hinge about n, then one about the platform's copy of the
+  first axis: its vertical, or the tangential axis) ending
   in a link body of :data:`LINK_MASS` kg of the platform's mass, welded to the platform. A
   weld's softness scales with the bodies' inverse weights, so the link must not be light;
   the platform's own mass and inertia are reduced to keep the totals.
@@ -52,7 +53,7 @@ EQ_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 LINK_MASS = 1.0
 """Mass (kg) of each lower leg's platform-side U-joint link without the translation lock,
 taken from the lower platform's mass (at most a quarter of it each)."""
-LINK_INERTIA = 1e-3
+LINK_INERTIA = 0.02
 """Central inertia (kg m^2, isotropic) of each such link, taken from the platform's."""
 
 _INTEGRATORS = {
@@ -321,7 +322,7 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
             link = pis.add_body(name=f'link_{leg}', quat=_quat(Rp.T))
             link.add_joint(name=f'{leg}_link_n', type=mujoco.mjtJoint.mjJNT_HINGE, axis=n0)
             link.add_joint(name=f'{leg}_link_z', type=mujoco.mjtJoint.mjJNT_HINGE,
-                           axis=[0.0, 0.0, 1.0])
+                           axis=k)  # the platform's copy of the first axis (z: vertical)
             _set_inertial(link, link_mass, [0.0, 0.0, 0.0], LINK_INERTIA * np.eye(3))
             leg_site = link.add_site(name=f'{leg}_S4_leg')
             eq_type = mujoco.mjtEq.mjEQ_WELD

@@ -35,6 +35,10 @@ from ..kinematics import joint_positions, quaternion_to_matrix
 from ..model import LEG_NAMES, RobotModel
 from .builder import PlantLayout, SimSettings, build, sim_settings
 
+CHECK_EVERY = 10
+"""The loop-closure residual is checked against ``sim.max_residual_m`` every this many steps
+(finiteness every step)."""
+
 
 def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation matrix of ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
@@ -162,7 +166,6 @@ class Plant:
             qpos[lay.lower_qpos + 3:lay.lower_qpos + 7] = (1.0, 0.0, 0.0, 0.0)
         qpos[lay.upper_qpos:lay.upper_qpos + 4] = (q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2])
         ey = np.array([0.0, 1.0, 0.0])
-        ez = np.array([0.0, 0.0, 1.0])
         for i in range(6):
             d = S4[i] - S1[i]
             L = float(np.linalg.norm(d))
@@ -178,9 +181,9 @@ class Plant:
             qpos[lay.slide_qpos[i]] = L - model.L0
             if lay.link_qpos is not None and i < 3:
                 Rp = Rc @ (R0.T @ lay.piston_home[i])  # piston frame now
-                # link = Rp Rp_home^T Rot(n0, a) Rot(z, b) must equal the platform (identity)
+                # link = Rp Rp_home^T Rot(n0, a) Rot(k, b) must equal the platform (identity)
                 M = lay.piston_home[i] @ Rp.T
-                a, b = two_axis_angles(M, R0[:, 1], ez)
+                a, b = two_axis_angles(M, R0[:, 1], k)
                 qpos[lay.link_qpos[i, 0]] = a
                 qpos[lay.link_qpos[i, 1]] = b
         return qpos
@@ -279,18 +282,23 @@ class Plant:
             return False
         m, d = self.mj_model, self.mj_data
         d.ctrl[self._act] = f
-        d.xfrc_applied[self.layout.lower_body, 5] = tau
+        if tau != self._lock_torque:
+            d.xfrc_applied[self.layout.lower_body, 5] = tau
+            self._lock_torque = float(tau)
         self._applied[:] = f
-        self._lock_torque = float(tau)
         mujoco.mj_step(m, d)
         self.steps += 1
-        return self._check()
-
-    def _check(self) -> bool:
-        d = self.mj_data
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        # cheap every step (a sum is non-finite if any element is); the residual, from the
+        # positions MuJoCo computed at the start of the step, every CHECK_EVERY steps
+        if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())):
             self.diverged = f'non-finite state at t = {d.time:.6g} s'
             return False
+        if self.steps % CHECK_EVERY == 0:
+            return self._check_residual()
+        return True
+
+    def _check_residual(self) -> bool:
+        d = self.mj_data
         xp = d.site_xpos
         res = float(np.max(np.linalg.norm(xp[self._sites[:, 0]] - xp[self._sites[:, 1]],
                                           axis=1)))
@@ -377,12 +385,16 @@ class PlantInverseResult:
     """MuJoCo's inverse dynamics of the plant for N samples: ``force`` (N, 6) N (A..F),
     ``lock_torque`` (N,) N m (zero with the translation lock), ``residual`` (N,) m the
     loop-closure position residual at each sample's pose, ``constraint_rate`` (N,) m/s the
-    largest closure-velocity residual."""
+    largest closure-velocity residual, ``unbalanced`` (N,) the largest generalised force
+    (N or N m) the solved forces leave unbalanced (0 to round-off: the plant can follow the
+    motion with these forces). Without the lock, a lower module whose legs hold the yaw
+    (``geometry.lower_first_axis: tangential``) needs no yaw moment: it is 0, not solved."""
 
     force: np.ndarray
     lock_torque: np.ndarray
     residual: np.ndarray
     constraint_rate: np.ndarray
+    unbalanced: np.ndarray
 
 
 def plant_inverse_dynamics(model: RobotModel, state: PlatformState,
@@ -407,12 +419,14 @@ def plant_inverse_dynamics(model: RobotModel, state: PlatformState,
     B = np.zeros((m.nv, 6))
     B[lay.slide_dof, np.arange(6)] = 1.0
     jr = np.zeros((3, m.nv))
+    unbalanced = np.empty(n)
+    yaw_free = None
     for i in range(n):
         plant.reset(state.position[i], state.quaternion[i], state.velocity[i],
                     state.angular_velocity[i])
         qacc = plant.set_acceleration(state.acceleration[i], state.angular_acceleration[i])
         d.qacc[:] = qacc
-        mujoco.mj_forward(m, d)  # keeps qacc? recomputed: use our qacc below
+        mujoco.mj_forward(m, d)  # M, bias forces, efc_J at this state (qacc is ours)
         res[i] = plant.residual()
         Jc = plant._closure_jacobian()
         rate[i] = float(np.max(np.abs(Jc @ d.qvel)))
@@ -425,8 +439,15 @@ def plant_inverse_dynamics(model: RobotModel, state: PlatformState,
             mujoco.mj_jacBody(m, d, None, jr, lay.lower_body)
             cols.append(jr[2:3].T)  # moment about +z on the lower platform
         A = np.hstack(cols)
+        if yaw_free is None and not lay.translation_lock:
+            # is the yaw moment an unknown of its own, or do the legs hold the yaw (its
+            # column already in the span of the actuator and constraint columns)?
+            yaw_free = np.linalg.matrix_rank(A) > np.linalg.matrix_rank(A[:, :-1])
+        if not lay.translation_lock and not yaw_free:
+            A = A[:, :-1]
         x = np.linalg.lstsq(A, rhs, rcond=None)[0]
+        unbalanced[i] = float(np.max(np.abs(A @ x - rhs)))
         force[i] = x[:6]
-        if not lay.translation_lock:
+        if yaw_free:
             tau[i] = x[-1]
-    return PlantInverseResult(force, tau, res, rate)
+    return PlantInverseResult(force, tau, res, rate, unbalanced)
