@@ -27,6 +27,10 @@
        its own). "rosbags" likewise has only a pip key (python3-rosbags-pip); it is
        left to pip via requirements.txt. -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- MuJoCo (the simulated robot: hybrid_robot_dynamics/sim, hybrid_robot_sim): the key
+       "python3-mujoco-pip" in rosdistro's rosdep/python.yaml resolves to pip "mujoco"
+       (debian and ubuntu; on Noble rosdep needs PIP_BREAK_SYSTEM_PACKAGES=1 for pip keys). -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

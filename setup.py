@@ -14,7 +14,9 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'pyyaml'],
+    # mujoco: the simulated robot (hybrid_robot_dynamics/sim, hybrid_robot_sim); the core
+    # library imports numpy only
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'mujoco'],
     # Not tests_require: colcon test / setuptools reject it nowadays.
     extras_require={'test': ['pytest', 'hypothesis']},
     zip_safe=True,

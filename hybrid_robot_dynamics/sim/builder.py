@@ -27,8 +27,8 @@ where every joint coordinate is 0; frames and signs are the library's, see
   in a link body of :data:`LINK_MASS` kg of the platform's mass, welded to the platform. A
   weld's softness scales with the bodies' inverse weights, so the link must not be light;
   the platform's own mass and inertia are reduced to keep the totals.
-* Equalities are made stiff (:data:`EQ_SOLREF`, :data:`EQ_SOLIMP`), contacts are disabled,
-  the Jacobian is dense, and the integrator and step come from ``sim.integrator`` and
+* Equalities are made stiff (:data:`EQ_SOLREF`, :data:`EQ_SOLIMP`), contacts (and constraint
+  islands) are disabled, the Jacobian is dense, the Newton solver runs to 1e-14, and the integrator and step come from ``sim.integrator`` and
   ``sim.timestep``.
 """
 
@@ -225,7 +225,10 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
     opt.timestep = sim.timestep
     opt.integrator = int(_INTEGRATORS[sim.integrator])
     opt.gravity = np.array(model.gravity, dtype=float)
-    opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    # no contacts; no constraint islands (one island of 18-27 rows: discovering it only
+    # costs time)
+    opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) \
+        | int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
     opt.jacobian = int(mujoco.mjtJacobian.mjJAC_DENSE)
     opt.solver = int(mujoco.mjtSolver.mjSOL_NEWTON)
     opt.iterations = 50

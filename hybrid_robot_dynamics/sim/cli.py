@@ -73,6 +73,11 @@ def run(args) -> int:
     from ..outputs import OutputError
 
     try:
+        import mujoco  # noqa: F401 - the plant needs it; say so in one line if it is missing
+    except ImportError as err:
+        raise CliError('closed-loop needs the mujoco package (pip install mujoco; it is in '
+                       'requirements.txt)') from err
+    try:
         return _run(args)
     except OutputError as err:
         raise CliError(str(err)) from err

@@ -43,7 +43,7 @@ class LoopResult:
 
     Series (M samples): ``t`` (M,) s; ``stroke_error`` (M, 6) lambda - lambda_ref, m;
     ``position_error`` (M,) |G - G_ref| m; ``orientation_error`` (M,) angle of
-    Q_ref^T Q, rad; ``lower_yaw`` (M,) rad; ``feedback`` (M, 6) the PD part of the command, N
+    Q_ref^T Q, rad; ``lower_yaw`` (M,) rad (unwrapped); ``feedback`` (M, 6) the PD part of the command, N
     (zero open loop); ``command`` (M, 6) the force applied, N.
     """
 
@@ -139,8 +139,9 @@ class _Recorder:
 
     def result(self, mode, scenario, plant, wall, **extra) -> LoopResult:
         n = self.n
+        # the yaw unwrapped (a platform that spins keeps counting past pi)
         return LoopResult(mode, scenario, self.t[:n], self.stroke[:n], self.pos[:n],
-                          self.ang[:n], self.yaw[:n], self.fb[:n], self.cmd[:n],
+                          self.ang[:n], np.unwrap(self.yaw[:n]), self.fb[:n], self.cmd[:n],
                           sim_seconds=plant.time, wall_seconds=wall,
                           diverged=plant.diverged, extra=extra)
 
