@@ -17,6 +17,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
 
   <!-- Python runtime (rosdep keys from rosdistro rosdep/python.yaml) -->
   <exec_depend>python3-numpy</exec_depend>

@@ -30,6 +30,8 @@ setup(
             'simulate = hybrid_robot_dynamics.cli:simulate_main',
             'inverse_dynamics_node = hybrid_robot_dynamics.ros.node:main',
             'setpoint_publisher = hybrid_robot_dynamics.ros.setpoint_publisher:main',
+            'hybrid_robot_sim = hybrid_robot_dynamics.ros.sim_node:main',
+            'actuator_controller = hybrid_robot_dynamics.ros.actuator_controller:main',
             'bag_record = hybrid_robot_dynamics.bag.cli:record_main',
             'bag_play = hybrid_robot_dynamics.bag.cli:play_main',
             'bag_process = hybrid_robot_dynamics.bag.cli:process_main',

@@ -215,6 +215,10 @@ CONTROLLER_PARAMETERS: tuple[ParamSpec, ...] = (
               'speed, the last feedforward force kept), "hold_last" (repeat the last '
               'command) or "zero" (command zero force: the robot falls)',
               choices=('pd_hold', 'hold_last', 'zero')),
+    ParamSpec('lockstep', BOOL, False, '',
+              'true: one command per measurement and reference of the same stamp, whichever '
+              'arrives second (with the simulated robot\'s sim.lockstep: a deterministic '
+              'loop); false: one command per measurement, with the newest reference'),
 )
 """The reference actuator controller's settings (``sim.controller``, ``actuator_controller``).
 Its names may repeat a node parameter's (``input_timeout_s``): it is another node's table."""

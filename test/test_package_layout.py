@@ -14,7 +14,8 @@ PKG = 'hybrid_robot_dynamics'
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install'
 PREFIX = INSTALL / PKG
-EXECUTABLES = ('simulate', 'inverse_dynamics_node', 'setpoint_publisher', PKG)
+EXECUTABLES = ('simulate', 'inverse_dynamics_node', 'setpoint_publisher', 'hybrid_robot_sim',
+               'actuator_controller', PKG)
 EMAIL_RE = re.compile(r'^[^@\s]+@[^@\s]+\.[^@\s]+$')
 
 
