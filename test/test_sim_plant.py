@@ -238,3 +238,17 @@ def test_stale_behaviours():
         last_cmd)
     np.testing.assert_array_equal(
         stale_command(controller_gains({'on_stale': 'zero'}), last_ref, last_cmd, lam, v), 0.0)
+
+
+def test_run_function_evaluates_the_forces_at_step_midpoints():
+    model = build_model()
+    a, b = Plant(model), Plant(model)
+    seen = []
+
+    def fn(t):
+        seen.append(t)
+        return np.full(6, 10.0 * t) + np.array([66.0] * 3 + [-2.6] * 3), 0.0
+    assert a.run_function(fn, 20) == 20
+    np.testing.assert_allclose(seen, (np.arange(20) + 0.5) * a.dt, rtol=0, atol=1e-15)
+    assert b.run(np.array([fn(t)[0] for t in seen])) == 20
+    np.testing.assert_array_equal(a.mj_data.qpos, b.mj_data.qpos)

@@ -21,6 +21,7 @@ import csv
 import math
 import os
 import time
+from array import array
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,6 +32,11 @@ from ..model import LEG_NAMES, RobotModel
 from ..trajectories import scenario_state
 from .controller import ControllerGains, actuator_command, pd_feedback
 from .plant import Plant
+
+OPEN_LOOP_BLOCK = 20_000
+"""Physics steps whose library forces the open loop computes in one batch."""
+MAX_DURATION_S = 600.0
+"""Longest run, s (its references and series are kept in memory)."""
 
 
 class LoopError(HybridRobotError):
@@ -101,8 +107,9 @@ def _steps_per(period: float, dt: float, what: str, value) -> int:
 
 def _check_duration(duration) -> float:
     if isinstance(duration, bool) or not isinstance(duration, (int, float)) \
-            or not math.isfinite(duration) or not 0.0 < duration <= 3600.0:
-        raise LoopError('duration', duration, 'must be a number of seconds in (0, 3600]')
+            or not math.isfinite(duration) or not 0.0 < duration <= MAX_DURATION_S:
+        raise LoopError('duration', duration,
+                        f'must be a number of seconds in (0, {MAX_DURATION_S:g}]')
     return float(duration)
 
 
@@ -220,13 +227,17 @@ def open_loop(model: RobotModel, plant: Plant, scenario: str, duration: float = 
     """Drive ``plant`` with the library's forces of ``model`` for ``scenario``, evaluated at
     every physics step's midpoint (and tau_lock the same way, with the lock off and
     ``sim.apply_lock_torque``); errors recorded at ``record_hz``."""
-    duration = _check_duration(duration)
-    n = round(duration / plant.dt)
-    res = inverse_dynamics(model, scenario_state(scenario, (np.arange(n) + 0.5) * plant.dt,
-                                                 model.h))
+    dt = plant.dt
+    block: dict = {}
 
-    def force_at(i0, i1):  # steps i0 .. i1 - 1, at their midpoints
-        return res.force[i0:i1], res.lock_torque[i0:i1]
+    def force_at(i0, i1):  # steps i0 .. i1 - 1, at their midpoints, computed in blocks
+        b0 = block.get('start')
+        if b0 is None or not (b0 <= i0 and i1 <= b0 + len(block['force'])):
+            b0 = i0
+            t_mid = (np.arange(i0, i0 + max(OPEN_LOOP_BLOCK, i1 - i0)) + 0.5) * dt
+            res = inverse_dynamics(model, scenario_state(scenario, t_mid, model.h))
+            block.update(start=b0, force=res.force, tau=res.lock_torque)
+        return block['force'][i0 - b0:i1 - b0], block['tau'][i0 - b0:i1 - b0]
     return _drive(plant, model, scenario, duration, record_hz, force_at, 'open')
 
 
@@ -245,9 +256,10 @@ class ForceTable:
         return F, np.interp(t, self.t, self.lock_torque)
 
 
-MAX_FORCES_BYTES = 512 * 1024 * 1024
-"""A forces CSV larger than this is refused (a 3 s run at 100 kHz is far smaller)."""
-MAX_FORCES_ROWS = 10_000_000
+MAX_FORCES_BYTES = 256 * 1024 * 1024
+"""A forces CSV larger than this is refused (3 s at 100 kHz with every exchange column is
+about 100 MB)."""
+MAX_FORCES_ROWS = 2_000_000
 MAX_FIELD_CHARS = 64
 
 
@@ -269,23 +281,23 @@ def read_forces_csv(path: str) -> ForceTable:
     want = ['t'] + [f'f_{leg}' for leg in LEG_NAMES]
     try:
         with open(path, encoding='utf-8', newline='') as fh:
-            rows, taus, has_tau = _parse_forces(fh, name, want)
+            rows, taus, lines, has_tau = _parse_forces(fh, name, want)
     except OSError as err:
         raise LoopError(name, None, f'cannot read forces file: {err.strerror}') from err
     if len(rows) < 1:
         raise LoopError(name, None, 'no data rows')
-    data = np.array(rows, dtype=float)
+    data = np.frombuffer(rows, dtype=float).reshape(-1, 7).copy()
     t = data[:, 0]
     bad = np.nonzero(np.diff(t) <= 0)[0]
     if bad.size:
         i = int(bad[0])
-        raise LoopError(f'{name}: line {i + 3}: t', float(t[i + 1]),
+        raise LoopError(f'{name}: line {lines[i + 1]}: t', float(t[i + 1]),
                         f'not after the previous row\'s t = {t[i]!r}')
-    tau = np.array(taus, dtype=float) if has_tau else np.zeros(len(t))
+    tau = np.frombuffer(taus, dtype=float).copy() if has_tau else np.zeros(len(t))
     return ForceTable(t=t, force=data[:, 1:], lock_torque=tau)
 
 
-def _parse_forces(fh, name: str, want: list[str]) -> tuple[list, list, bool]:
+def _parse_forces(fh, name: str, want: list[str]) -> tuple[array, array, array, bool]:
     reader = csv.reader(fh)
     try:
         header = next(reader)
@@ -305,24 +317,27 @@ def _parse_forces(fh, name: str, want: list[str]) -> tuple[list, list, bool]:
                         'repeated column(s) ' + ', '.join(dup))
     cols = [header.index(c) for c in want]
     tau_col = header.index('tau_lock') if 'tau_lock' in header else None
-    rows = []
-    taus = []
+    rows = array('d')  # 8 bytes a value, not a Python float object each
+    taus = array('d')
+    lines = array('q')
+    n_rows = 0
     try:
         for line_no, row in enumerate(reader, start=2):
-            if len(rows) >= MAX_FORCES_ROWS:
+            if n_rows >= MAX_FORCES_ROWS:
                 raise LoopError(name, None, f'more than {MAX_FORCES_ROWS} rows')
             if not row or all(not c.strip() for c in row):
                 continue
             if len(row) != len(header):
                 raise LoopError(f'{name}: line {line_no}', ','.join(row)[:200],
                                 f'expected {len(header)} fields, got {len(row)}')
-            vals = [_number(name, line_no, header[c], row[c]) for c in cols]
-            rows.append(vals)
+            rows.extend([_number(name, line_no, header[c], row[c]) for c in cols])
+            lines.append(line_no)
+            n_rows += 1
             if tau_col is not None:
                 taus.append(_number(name, line_no, 'tau_lock', row[tau_col]))
     except (csv.Error, UnicodeDecodeError) as err:
         raise LoopError(name, None, f'not a CSV file: {err}') from None
-    return rows, taus, tau_col is not None
+    return rows, taus, lines, tau_col is not None
 
 
 def _number(name: str, line_no: int, column: str, text: str) -> float:

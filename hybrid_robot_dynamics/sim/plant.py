@@ -8,7 +8,8 @@ lower platform (what the translation lock would exert).
 * :class:`Plant` -- ``reset`` to a platform state (the joint angles follow from the library's
   kinematics, not from a solver; the leg joint rates from the loop constraints' Jacobian),
   ``step`` one physics step with six forces held over it, ``advance`` a control period,
-  ``run`` a sequence of per-step forces; read-outs ``actuators``, ``platforms``,
+  ``run`` a sequence of per-step forces, ``run_function`` forces of a function evaluated at
+  every step's midpoint; read-outs ``actuators``, ``platforms``,
   ``residual``, ``leg_points``. A non-finite or wrongly shaped force is refused with a
   :class:`~hybrid_robot_dynamics.errors.StateError` and the plant keeps its state; a
   divergence (non-finite state, loop-closure residual above ``sim.max_residual_m``) stops
@@ -338,6 +339,21 @@ class Plant:
             if not self._step_checked(F[i], T[i]):
                 return i
         return len(F)
+
+    def run_function(self, force_fn, n_steps: int) -> int:
+        """``n_steps`` physics steps, each with the force of ``force_fn(t_mid)`` at the step's
+        midpoint t_mid (s): ``force_fn`` returns six forces, or (six forces, lock torque).
+        Every value is checked as :meth:`step` does. Returns the steps taken."""
+        dt = self.dt
+        for i in range(int(n_steps)):
+            out = force_fn(self.time + 0.5 * dt)
+            if isinstance(out, tuple) and len(out) == 2:
+                f, tau = out
+            else:
+                f, tau = out, 0.0
+            if not self.step(f, tau):
+                return i
+        return int(n_steps)
 
     # ------------------------------------------------------------------ read-outs
     def actuators(self) -> tuple[np.ndarray, np.ndarray]:
