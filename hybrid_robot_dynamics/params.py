@@ -177,8 +177,9 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('sim.payload_inertia', DOUBLE_ARRAY, [0.0, 0.0, 0.0], 'kg m^2',
               'payload inertia about H in the upper-platform frame (diagonal)', low=0.0,
               length=3),
-    ParamSpec('sim.lower_platform_inertia', DOUBLE_ARRAY, [0.4, 0.4, 0.6], 'kg m^2',
-              'central inertia of the lower platform in its frame (diagonal); it matters '
+    ParamSpec('sim.lower_platform_inertia', DOUBLE_ARRAY, [0.6, 0.6, 1.2], 'kg m^2',
+              'central inertia of the lower platform in its frame (diagonal; by default the '
+              'upper platform\'s Jp, the paper\'s two platforms being alike); it matters '
               'only with sim.translation_lock false, when the platform can yaw', low=0.0,
               length=3),
     ParamSpec('sim.max_residual_m', DOUBLE, 1e-3, 'm',

@@ -53,8 +53,10 @@ EQ_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 LINK_MASS = 1.0
 """Mass (kg) of each lower leg's platform-side U-joint link without the translation lock,
 taken from the lower platform's mass (at most a quarter of it each)."""
-LINK_INERTIA = 0.02
-"""Central inertia (kg m^2, isotropic) of each such link, taken from the platform's."""
+LINK_INERTIA = np.diag([0.02, 0.02, 0.04])
+"""Central inertia (kg m^2, platform frame) of each such link, taken from the platform's: a
+disc in the platform's plane, so that a flat platform (J_zz = J_xx + J_yy) stays flat. A
+weld's softness grows with the inverse inertia too, so it must not be small."""
 
 _INTEGRATORS = {
     'RK4': mujoco.mjtIntegrator.mjINT_RK4,
@@ -269,7 +271,7 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
         for i in range(3):
             c = S4[i] - np.array([0.0, 0.0, h])
             rest -= link_mass * (np.dot(c, c) * np.eye(3) - np.outer(c, c)) \
-                + LINK_INERTIA * np.eye(3)
+                + LINK_INERTIA
         if np.min(np.linalg.eigvalsh(rest)) <= 0.0:
             raise ParameterError('sim.lower_platform_inertia', list(sim.lower_platform_inertia),
                                  'too small to carry the three platform-side U-joint links '
@@ -326,7 +328,7 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
             link.add_joint(name=f'{leg}_link_n', type=mujoco.mjtJoint.mjJNT_HINGE, axis=n0)
             link.add_joint(name=f'{leg}_link_z', type=mujoco.mjtJoint.mjJNT_HINGE,
                            axis=k)  # the platform's copy of the first axis (z: vertical)
-            _set_inertial(link, link_mass, [0.0, 0.0, 0.0], LINK_INERTIA * np.eye(3))
+            _set_inertial(link, link_mass, [0.0, 0.0, 0.0], LINK_INERTIA)
             leg_site = link.add_site(name=f'{leg}_S4_leg')
             eq_type = mujoco.mjtEq.mjEQ_WELD
         else:
