@@ -68,6 +68,7 @@ from ..sim.controller import actuator_command, controller_gains, stale_command
 from .node import init_or_explain, run
 from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
 from .qos import profile
+from .signals import shutdown_on_signals
 
 NODE_NAME = 'actuator_controller'
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -172,10 +173,11 @@ class ActuatorController(Node):
         declared = declare_table(self, CONTROLLER_PARAMETERS)
         self._values = {n: coerce(n, v, CONTROLLER_PARAMETERS) for n, v in declared.items()}
         self._gains = controller_gains(self._values)
-        known = set(self._specs) | {'use_lockstep'}
-        for name in sorted(set(getattr(self, '_parameter_overrides', {})) - known):
-            self.get_logger().info(f'parameter {name!r} in the overrides is not this '
-                                   'node\'s: ignored')
+        known = set(self._specs) | {'use_sim_time'}
+        others = sorted(set(getattr(self, '_parameter_overrides', {})) - known)
+        if others:  # a shared params file (/**) carries the other nodes' parameters too
+            self.get_logger().info(f'{len(others)} parameters in the overrides are not '
+                                   f'this node\'s, ignored: {", ".join(others)[:300]}')
         self._lockstep = bool(self._values['lockstep'])
         self._pending = None
         self.add_pre_set_parameters_callback(
@@ -473,6 +475,7 @@ def main(args=None) -> int:
     if not init_or_explain(argv, NODE_NAME):
         return 1
     gc.disable()  # no automatic cyclic collection mid-step: the 1 Hz diagnostics timer collects
+    shutdown_on_signals()
     return run(ActuatorController, NODE_NAME, 'events')
 
 

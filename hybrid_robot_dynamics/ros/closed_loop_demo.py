@@ -257,6 +257,8 @@ def run_pass(listener: Listener, commands, env: dict[str, str], *, duration: flo
     deadline = time.monotonic() + timeout
     failed = None
     try:
+        env = dict(env, PYTHONFAULTHANDLER='1')
+
         def start(name, cmd):
             err = tempfile.TemporaryFile()  # noqa: SIM115 - closed after the process ends
             procs.append((name, subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL,
@@ -303,14 +305,18 @@ def run_pass(listener: Listener, commands, env: dict[str, str], *, duration: flo
             try:
                 rc = p.wait(timeout=15)
             except subprocess.TimeoutExpired:
-                p.kill()
-                rc = p.wait()
+                p.send_signal(signal.SIGABRT)  # PYTHONFAULTHANDLER: where it hangs, on stderr
+                try:
+                    rc = p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    rc = p.wait()
             f = logs[name]
             f.seek(0)
             err_text = f.read().decode(errors='replace')
             f.close()
             if rc != 0 or 'Traceback' in err_text:
-                errors.append(f'{name} exited with {rc}: {err_text.strip()[-2000:]}')
+                errors.append(f'{name} exited with {rc}: {err_text.strip()[-4000:]}')
         if errors and failed is None:
             raise RuntimeError('; '.join(errors))
         if errors:

@@ -87,6 +87,7 @@ from ..params import (
 from .node import init_or_explain, run
 from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
 from .qos import profile
+from .signals import shutdown_on_signals
 
 NODE_NAME = 'hybrid_robot_sim'
 
@@ -181,9 +182,10 @@ class SimNode(Node):
         self._values = {n: coerce(n, v) for n, v in declared.items()}
         self._base_frame = self._values['base_frame']
         known = set(self._specs) | {'use_sim_time'}
-        for name in sorted(set(getattr(self, '_parameter_overrides', {})) - known):
-            self.get_logger().info(f'parameter {name!r} in the overrides is not this '
-                                   'node\'s: ignored')
+        others = sorted(set(getattr(self, '_parameter_overrides', {})) - known)
+        if others:  # a shared params file (/**) carries the other nodes' parameters too
+            self.get_logger().info(f'{len(others)} parameters in the overrides are not '
+                                   f'this node\'s, ignored: {", ".join(others)[:300]}')
         self._model, self._plant = _build_plant(self._values)
         self._configure(self._values)
         self._pending = None
@@ -418,8 +420,10 @@ class SimNode(Node):
             self._slips += 1
         if not self._advance(n):
             return
-        if self._slips and n == MAX_CATCHUP_PERIODS:  # drop the backlog: re-anchor here
-            self._anchor = (now, plant.time, ros0 + round((plant.time - plant0) * 1e9))
+        if n == MAX_CATCHUP_PERIODS and behind > (n + 1) * self._period:
+            # drop the backlog: from here the plant's time maps to the wall clock anew, so
+            # that a stamp is always the wall time of the state
+            self._anchor = (time.monotonic(), plant.time, self.get_clock().now().nanoseconds)
             mono0, plant0, ros0 = self._anchor
         self._publish_state(ros0 + round((plant.time - plant0) * 1e9))
 
@@ -676,6 +680,7 @@ def main(args=None) -> int:
     if not init_or_explain(argv, NODE_NAME):
         return 1
     gc.disable()  # no automatic cyclic collection mid-step: the 1 Hz diagnostics timer collects
+    shutdown_on_signals()
     return run(SimNode, NODE_NAME, parse_executor(argv))
 
 
