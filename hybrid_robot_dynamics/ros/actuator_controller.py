@@ -19,13 +19,15 @@ Topics (names, types and QoS from :mod:`..interface`):
 
 When a command is computed:
 
-* on wall time (default): one command per measurement (``joint_states``), with the newest
-  reference -- the controller runs at the robot's rate, as a ros2_control update does;
-* on sim time (``use_lockstep: true``, the lockstep loop): one command per pair of a
+* ``lockstep: false`` (default, real time): one command per measurement (``joint_states``),
+  with the newest reference -- the controller runs at the robot's rate, as a ros2_control
+  update does;
+* ``lockstep: true`` (with the simulated robot's ``sim.lockstep``): one command per pair of a
   measurement and a reference with the *same stamp*, whichever arrives second. The simulated
-  robot in lockstep stamps its state with the sim time and the setpoints carry the same clock,
-  so each command depends only on the state and the reference of its instant: the run is
-  deterministic.
+  robot in lockstep stamps its state with its sim time and the setpoints carry the same clock
+  (``setpoint_publisher`` on ``use_sim_time``), so each command depends only on the state and
+  the reference of its instant: the run is deterministic. The controller itself needs no
+  ``use_sim_time``.
 
 Stale inputs (``input_timeout_s``, wall time, so that it also works when sim time stands
 still): with the *reference* stale (none for ``input_timeout_s``) each measurement gets the
@@ -345,11 +347,17 @@ class ActuatorController(Node):
                 f'reference stale (no actuator_states for {timeout:g} s): on_stale '
                 f'{self._gains.on_stale}')
             self._mark_diagnostics()
-            if self._meas is not None and self._meas_mono is not None \
-                    and now - self._meas_mono <= timeout:
-                self._command_stale()  # sim time: the waiting measurement gets its command
+            meas = self._meas
+            if meas is not None and self._ref is not None and (
+                    (self._lockstep and meas[2] != self._commanded_ns)
+                    or now - self._meas_mono <= timeout):
+                # the newest measurement gets its command: in lockstep the robot waits for
+                # it (sim time stands still, however old the measurement is in wall time)
+                self._command_stale()
         if not self._stale_meas and self._meas_mono is not None \
-                and now - self._meas_mono > timeout:
+                and now - self._meas_mono > timeout \
+                and not (self._lockstep and self._meas is not None
+                         and self._meas[2] != self._commanded_ns):
             self._stale_meas = True
             self.get_logger().warning(f'measurement stale (no joint_states for {timeout:g} s): '
                                       'publishing nothing')

@@ -1,0 +1,108 @@
+"""The closed loop over DDS: the four installed executables (setpoint_publisher at 1 kHz,
+inverse_dynamics_node, actuator_controller, hybrid_robot_sim) in four processes, the errors
+measured against the motion itself (a state stamped t against the scenario at t - t0).
+
+* lockstep: feedforward + PD tracks at least 5x better than PD alone (same gains), and two
+  feedforward runs give the same errors, stamp by stamp, within 1e-9;
+* real time: the same 5x claim, when the machine holds real time (the simulated robot's own
+  diagnostics say so); otherwise the test is skipped with the measured real-time factor.
+
+One second of the ``general`` motion per run keeps the file short; the claims hold all along
+the motion (the PD-only error grows with the motion's speed from the start).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import ros_helpers as rh
+
+from hybrid_robot_dynamics.model import model_from_file
+from hybrid_robot_dynamics.ros import closed_loop_demo as cl
+
+DURATION_S = 1.0
+EXECUTABLES = ('hybrid_robot_sim', 'inverse_dynamics_node', 'actuator_controller',
+               'setpoint_publisher')
+
+
+@pytest.fixture(scope='module')
+def loop():
+    exes = {n: rh.executable(n) for n in EXECUTABLES}
+    params = rh.params_file()
+    listener = cl.Listener('test_sim_dds_loop')
+    try:
+        yield exes, params, listener, model_from_file(str(params))
+    finally:
+        listener.close()
+
+
+def one_run(loop, *, feedforward: bool, lockstep: bool, extra=None):
+    exes, params, listener, model = loop
+    run = cl.run_pass(listener, cl.loop_commands(exes, params, feedforward=feedforward,
+                                                 lockstep=lockstep, extra=extra),
+                      rh.ros_env(), duration=DURATION_S, timeout=90.0)
+    errors = run.errors(model, 'general', DURATION_S)
+    return run, errors
+
+
+def test_lockstep_feedforward_beats_pd_and_runs_repeat(loop):
+    run_ff, ff = one_run(loop, feedforward=True, lockstep=True)
+    run_pd, pd = one_run(loop, feedforward=False, lockstep=True)
+    run_again, again = one_run(loop, feedforward=True, lockstep=True)
+    n_expected = round(DURATION_S * cl.RATE_HZ) + 1
+    for run, e, what in ((run_ff, ff, 'ff'), (run_pd, pd, 'pd'), (run_again, again, 'ff 2')):
+        # lockstep: one state per control period, on the exact 1 ms grid of the sim clock
+        assert len(e.t) == n_expected, f'{what}: {len(e.t)} states, expected {n_expected}'
+        assert np.all(np.diff(run.js_ns) == 1_000_000), f'{what}: states off the 1 ms grid'
+    a, b = ff.summary(), pd.summary()
+    text = cl.comparison_text(a, b, 'lockstep')
+    for key in ('max_stroke_error_m', 'max_position_error_m', 'max_orientation_error_rad'):
+        assert b[key] >= 5.0 * a[key], f'{key}: feedforward not 5x better\n{text}'
+    # deterministic: the same states at the same times of the motion, run after run (the
+    # motion starts when the setpoint publisher does, so stamps are compared from there)
+    assert np.array_equal(ff.t, again.t)
+    assert np.max(np.abs(ff.stroke - again.stroke)) <= 1e-9, text
+    assert np.max(np.abs(ff.position - again.position)) <= 1e-9
+    assert np.max(np.abs(ff.orientation - again.orientation)) <= 1e-9
+
+
+def real_time_run(loop, feedforward: bool):
+    """One real-time run and the simulated robot's real-time factor over it (from its
+    diagnostics, published to the listener's domain at 1 Hz)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    listener = loop[2]
+    factors = []
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.endswith('simulated robot'):
+                kv = {k.key: k.value for k in st.values}
+                if kv.get('state') == 'running':
+                    factors.append((float(kv['real-time factor']),
+                                    int(kv['backlog dropped (ticks)'])))
+    sub = listener.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
+    try:
+        run, e = one_run(loop, feedforward=feedforward, lockstep=False)
+    finally:
+        listener.node.destroy_subscription(sub)
+    return run, e, factors
+
+
+def test_real_time_feedforward_beats_pd(loop):
+    results = {}
+    for ff in (True, False):
+        _, e, factors = real_time_run(loop, ff)
+        rtf = [f for f, _ in factors if np.isfinite(f)]
+        dropped = max([d for _, d in factors], default=0)
+        held = len(e.t) >= 0.9 * DURATION_S * cl.RATE_HZ and dropped == 0 \
+            and (not rtf or min(rtf) >= 0.95)
+        if not held:
+            pytest.skip(f'this machine did not hold real time (feedforward {ff}: {len(e.t)} '
+                        f'states in {DURATION_S:g} s, real-time factors {rtf}, backlog '
+                        f'dropped {dropped} times); the lockstep test covers the claim')
+        results[ff] = e.summary()
+    text = cl.comparison_text(results[True], results[False], 'real time')
+    assert results[False]['max_stroke_error_m'] >= 5.0 * results[True]['max_stroke_error_m'], \
+        text
+    assert results[False]['max_position_error_m'] >= 5.0 * \
+        results[True]['max_position_error_m'], text
