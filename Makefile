@@ -2,7 +2,8 @@
 #   make venv    Python 3.12 venv with pinned deps (requirements.txt) + this package (editable)
 #   make build   colcon build -> install/
 #   make test    build, then pytest test/
-#   make demo    simulate "general" into out/, then run it through the node (out/demo.*)
+#   make demo    simulate "general" into out/, run it through the node (out/demo.*), then the
+#                closed loop over DDS with the simulated robot (out/closed_loop.png)
 #   make bench   run bench/bench_*.py
 #   make env     print how to get the ROS environment (source scripts/env.sh)
 #   make clean / distclean
@@ -74,6 +75,7 @@ demo: build
 	mkdir -p out
 	$(VPY) -m hybrid_robot_dynamics simulate --scenario general --csv out/general.csv --plot out/general.png
 	source scripts/env.sh && $(VPY) -m hybrid_robot_dynamics.ros.demo --out out
+	source scripts/env.sh && $(VPY) -m hybrid_robot_dynamics.ros.closed_loop_demo --out out
 
 bench: $(STAMP)
 	@shopt -s nullglob; files=(bench/bench_*.py); \

@@ -5,9 +5,9 @@ Prints the figures, the command that made them, and, last, one JSON line with
 ``sim_realtime_factor`` (simulated seconds per wall second of the plant alone at the default
 time step, one process, forces precomputed), ``closed_loop_rate_hz`` (control periods per
 wall second of the library's closed loop without DDS: references, controller law and plant)
-and ``dds_lockstep_rate_hz`` (the four processes over DDS in lockstep; null until that
-measurement is added below). Usage: ``.venv/bin/python bench/bench_sim.py [--duration 3.0]
-[--repeats 3]``.
+and ``dds_lockstep_rate_hz`` (the four installed executables over DDS in lockstep, see
+:func:`dds_lockstep_rate`; null without ``make build``). Usage:
+``.venv/bin/python bench/bench_sim.py [--duration 3.0] [--repeats 3]``.
 """
 
 from __future__ import annotations
@@ -45,6 +45,40 @@ def plant_alone(model, duration: float, lock: bool = True) -> tuple[float, float
     return wall, done * plant.dt
 
 
+def dds_lockstep_rate(duration: float, repeats: int) -> tuple[float | None, str]:
+    """Control periods per wall second of the closed loop over DDS in lockstep: the installed
+    ``setpoint_publisher`` (1 kHz, on sim time), ``inverse_dynamics_node``,
+    ``actuator_controller`` (``lockstep:=true``) and ``hybrid_robot_sim``
+    (``sim.lockstep:=true``) in four processes, ``duration`` s of ``general`` with
+    feedforward; the rate is the states stamped inside the motion over the wall time between
+    the first and the last one's arrival here (best of ``max(1, repeats // 2)`` runs). Needs
+    ``make build``; (None, reason) without it."""
+    import subprocess
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..')
+    if not os.path.isfile(os.path.join(root, 'install', 'setup.bash')):
+        return None, 'DDS lockstep loop: skipped (no install/: run `make build`)'
+    out = subprocess.run(['bash', '-c', f'source {root}/scripts/env.sh >/dev/null && env -0'],
+                         capture_output=True, check=True, timeout=60).stdout
+    os.environ.update(dict(i.split('=', 1) for i in out.decode().split('\0') if '=' in i))
+    from hybrid_robot_dynamics.ros import closed_loop_demo as cl
+    env = cl.isolated_env()
+    exes, params = cl.executables(), cl.installed_params()
+    listener = cl.Listener('bench_sim_listener', poses=False)  # states and references only
+    runs = []
+    try:
+        for _ in range(max(1, repeats // 2)):
+            run = cl.run_pass(listener, cl.loop_commands(exes, params, feedforward=True,
+                                                         lockstep=True),
+                              env, duration=duration, timeout=60.0 + 20.0 * duration)
+            runs.append(run.steps / run.wall_s)
+    finally:
+        listener.close()
+    best = max(runs)
+    return best, (f'closed loop over DDS in lockstep (four processes, 1 kHz control periods, '
+                  f'{duration:g} s of general): {best:,.0f} control periods per wall second '
+                  f'(runs: {", ".join(f"{r:.0f}" for r in runs)})')
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=3.0, help='simulated seconds (3.0)')
@@ -69,9 +103,8 @@ def main() -> int:
     loop_wall, periods, r = min(loops, key=lambda x: x[0])
     rate = periods / loop_wall
 
-    # ---- dds_lockstep_rate_hz: the four processes over DDS in lockstep (added with the ROS
-    # executables; keep None here until that measurement exists) ----
-    dds_lockstep_rate_hz = None
+    # ---- dds_lockstep_rate_hz: the four processes over DDS in lockstep ----
+    dds_lockstep_rate_hz, dds_text = dds_lockstep_rate(args.duration, args.repeats)
     # ---- end of the DDS part ----
 
     cmd = 'python ' + ' '.join([os.path.relpath(__file__)] + sys.argv[1:])
@@ -88,11 +121,13 @@ def main() -> int:
     print(f'closed loop without DDS (1 kHz control, references + controller + plant): '
           f'{periods} periods in {loop_wall:.3f} s = {rate:,.0f} Hz = {rate / 1000:.2f} x '
           f'real time (max |G - G_ref| {r.summary()["max_position_error_m"]:.2e} m)')
+    print(dds_text)
     print(json.dumps({
         'sim_realtime_factor': round(factor, 3),
         'sim_realtime_factor_lock_off': round(free_sim / free_wall, 3),
         'closed_loop_rate_hz': round(rate, 1),
-        'dds_lockstep_rate_hz': dds_lockstep_rate_hz,
+        'dds_lockstep_rate_hz': None if dds_lockstep_rate_hz is None
+        else round(dds_lockstep_rate_hz, 1),
     }))
     return 0
 

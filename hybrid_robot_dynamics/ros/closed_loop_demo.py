@@ -135,7 +135,7 @@ class Listener:
     """rclpy in this process: raw subscriptions to the loop's topics (bytes appended, decoded
     after the run, so that the listener keeps up with a fast lockstep loop)."""
 
-    def __init__(self, name: str = 'closed_loop_listener'):
+    def __init__(self, name: str = 'closed_loop_listener', poses: bool = True):
         import rclpy
         from geometry_msgs.msg import PoseArray
         from rclpy.executors import SingleThreadedExecutor
@@ -152,8 +152,11 @@ class Listener:
         self.data: dict[str, list] = {}
         depth = 20000
         self.subs = []
-        for topic, mtype in ((itf.ACTUATOR_STATES, JointState), (itf.JOINT_STATES, JointState),
-                             (itf.PLATFORM_POSES, PoseArray)):
+        topics = [(itf.ACTUATOR_STATES, JointState), (itf.JOINT_STATES, JointState)]
+        if poses:
+            topics.append((itf.PLATFORM_POSES, PoseArray))
+        self.data[itf.PLATFORM_POSES.name] = []
+        for topic, mtype in topics:
             self.data[topic.name] = []
             self.subs.append(self.node.create_subscription(
                 mtype, topic.name, self._cb(topic.name), depth, raw=True))
@@ -280,7 +283,7 @@ def run_pass(listener: Listener, commands, env: dict[str, str], *, duration: flo
         time.sleep(0.3)  # let the other end of each match complete too
         start(*commands[-1])
         t_first = None
-        while listener.count(itf.ACTUATOR_STATES.name) < n_ref + 1:
+        while listener.count(itf.ACTUATOR_STATES.name) < n_ref:
             dead = [(n, p.poll()) for n, p in procs if p.poll() is not None]
             if dead:
                 raise RuntimeError('a loop process exited early: '
@@ -415,7 +418,7 @@ def main(argv=None) -> int:
     params = installed_params()
     model = model_from_file(str(params))
     lockstep = not opts.real_time
-    mode = 'lockstep, use_sim_time' if lockstep else 'real time'
+    mode = 'lockstep' if lockstep else 'real time'
     listener = Listener()
     results: dict[str, Errors] = {}
     summaries = {}

@@ -446,6 +446,9 @@ class SimNode(Node):
         js.velocity = v.tolist()
         js.effort = self._applied.tolist()
         self._pub_js.publish(js)
+        if self._pub_poses.get_subscription_count() == 0 \
+                and self._pub_markers.get_subscription_count() == 0:
+            return  # nobody listens: no poses or markers to build (a faster lockstep)
         pa = self._poses
         pa.header.stamp = stamp
         lo, up = pa.poses
