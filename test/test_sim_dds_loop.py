@@ -106,3 +106,19 @@ def test_real_time_feedforward_beats_pd(loop):
         text
     assert results[False]['max_position_error_m'] >= 5.0 * \
         results[True]['max_position_error_m'], text
+
+
+def test_lockstep_lock_off_with_the_nodes_lock_torque(loop):
+    """The lower platform free (``sim.translation_lock: false``): the robot applies the node's
+    ``lock_torque`` of each instant (``sim.apply_lock_torque``) and the loop tracks as with the
+    ideal guide; the platform's yaw stays within 1e-3 rad."""
+    lock_off = ['-p', 'sim.translation_lock:=false', '-p', 'sim.apply_lock_torque:=true']
+    run, e = one_run(loop, feedforward=True, lockstep=True,
+                     extra={'hybrid_robot_sim': lock_off})
+    t0 = run.ref_ns[0]
+    inside = (run.pose_ns >= t0) & (run.pose_ns <= t0 + round(DURATION_S * 1e9))
+    yaw = np.abs(run.lower_yaw[inside])
+    assert len(yaw) == round(DURATION_S * cl.RATE_HZ) + 1
+    s = e.summary()
+    assert yaw.max() <= 1e-3, f'lower platform yawed {yaw.max():.3g} rad'
+    assert s['max_position_error_m'] <= 1e-4, s

@@ -119,7 +119,8 @@ class Run:
     q: np.ndarray
     wall_s: float
     steps: int
-    outputs: dict = field(default_factory=dict)
+    lower_yaw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """The lower platform's yaw (rad) at ``pose_ns``."""
 
     def errors(self, model, scenario: str, duration: float) -> Errors:
         t0 = self.ref_ns[0]
@@ -219,6 +220,8 @@ def decode(taken: dict[str, list]) -> dict:
                         m.poses[1].orientation.z, m.poses[1].orientation.w]
                        for m in poses]).reshape(-1, 4),
         'js_mono': np.array([t for t, _ in taken[itf.JOINT_STATES.name]]),
+        'yaw': np.array([2.0 * math.atan2(m.poses[0].orientation.z, m.poses[0].orientation.w)
+                         for m in poses]),
     }
     return out
 
@@ -333,7 +336,7 @@ def run_pass(listener: Listener, commands, env: dict[str, str], *, duration: flo
     mono = d['js_mono'][inside]
     wall = float(mono[-1] - mono[0]) if len(mono) > 1 else math.nan
     return Run(d['ref_ns'], d['js_ns'], d['lam'], d['pose_ns'], d['G'], d['q'], wall,
-               int(inside.sum()))
+               int(inside.sum()), d['yaw'])
 
 
 def isolated_env() -> dict[str, str]:

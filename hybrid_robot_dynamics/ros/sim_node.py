@@ -35,8 +35,9 @@ Timing:
   the wall clock in whole control periods (at most :data:`MAX_CATCHUP_PERIODS` per tick; a
   larger backlog is dropped and shows as a real-time factor below 1), then publishes the
   newest state once. Stamps: the wall-clock (ROS) time of the state.
-* ``sim.lockstep: true``: each valid command advances exactly one control period, then the
-  state and ``/clock`` (the plant's time) are published. The rest of the loop runs on
+* ``sim.lockstep: true``: each valid command advances exactly one control period: ``/clock``
+  is published first (the other processes compute the next instant's reference while the
+  plant steps), then the state. The rest of the loop runs on
   ``use_sim_time``, so it is deterministic and as fast as the machine allows. Before the first
   command the clock ticks one control period every :data:`LOCKSTEP_IDLE_S` of wall time with
   the plant held, so that a ``setpoint_publisher`` on sim time can start. With
@@ -383,9 +384,11 @@ class SimNode(Node):
                 return  # the watchdog retries; the lock torque of this instant is on its way
             self._lock_late += 1
         self._pending_step = False
+        # the clock first: the next instant's setpoint and reference (which do not depend on
+        # the state) are computed by the other processes while the plant steps to it
+        self._ticks += 1
+        self._publish_clock()
         if self._advance(1):
-            self._ticks += 1
-            self._publish_clock()  # first: the setpoint publisher starts the next instant
             self._publish_state(self._ticks * self._period_ns)
 
     @guarded
