@@ -362,10 +362,15 @@ class SimNode(Node):
         f = self._command
         tau = self._lock_torque if self._use_lock_torque else 0.0
         for _ in range(periods):
+            t_before = plant.time
             plant.advance(f, lock_torque=tau)
             self._applied = f
             if plant.diverged is not None:
                 self._diverge(plant.diverged)
+                return False
+            if plant.time < t_before:  # MuJoCo's automatic reset of an unstable state
+                self._diverge(f'MuJoCo found the state unstable (NaN, inf or huge '
+                              f'acceleration) after t = {t_before:.6g} s and reset it')
                 return False
         return True
 
@@ -672,6 +677,17 @@ class SimNode(Node):
         self._mark_diagnostics()
 
 
+def _mujoco_warnings_to_log() -> None:
+    """MuJoCo's warnings go to this node's log (throttled), not to a MUJOCO_LOG.TXT that
+    MuJoCo would otherwise write into the current directory."""
+    import mujoco
+    logger = rclpy.logging.get_logger(NODE_NAME)
+
+    def warn(text):
+        logger.warning(f'MuJoCo: {str(text).strip()}', throttle_duration_sec=LOG_THROTTLE_S)
+    mujoco.set_mju_user_warning(warn)
+
+
 def parse_executor(argv) -> str:
     """``--executor events|single`` (default events) from the non-ROS arguments."""
     import argparse
@@ -687,6 +703,7 @@ def main(args=None) -> int:
         return 1
     gc.disable()  # no automatic cyclic collection mid-step: the 1 Hz diagnostics timer collects
     shutdown_on_signals()
+    _mujoco_warnings_to_log()
     return run(SimNode, NODE_NAME, parse_executor(argv))
 
 
