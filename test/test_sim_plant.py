@@ -232,7 +232,7 @@ def test_stale_behaviours():
     last_cmd = np.arange(6.0)
     g = controller_gains()
     hold = stale_command(g, last_ref, last_cmd, lam, v)
-    np.testing.assert_allclose(hold, 7.0 + 2e4 * (0.001 - 0.002) + 400.0 * (0.0 - 0.05))
+    np.testing.assert_allclose(hold, 7.0 + g.kp * (0.001 - 0.002) + g.kd * (0.0 - 0.05))
     np.testing.assert_array_equal(
         stale_command(controller_gains({'on_stale': 'hold_last'}), last_ref, last_cmd, lam, v),
         last_cmd)
@@ -250,5 +250,6 @@ def test_run_function_evaluates_the_forces_at_step_midpoints():
         return np.full(6, 10.0 * t) + np.array([66.0] * 3 + [-2.6] * 3), 0.0
     assert a.run_function(fn, 20) == 20
     np.testing.assert_allclose(seen, (np.arange(20) + 0.5) * a.dt, rtol=0, atol=1e-15)
-    assert b.run(np.array([fn(t)[0] for t in seen])) == 20
+    times = list(seen)  # fn appends to seen
+    assert b.run(np.array([fn(t)[0] for t in times])) == 20
     np.testing.assert_array_equal(a.mj_data.qpos, b.mj_data.qpos)
