@@ -198,11 +198,12 @@ from :data:`MODEL_PARAMETERS`."""
 
 CONTROLLER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('kp', DOUBLE_ARRAY, [2.0e4], 'N/m',
-              'stroke gain of the actuator PD, shared (1 value) or per leg A..F (6)', low=0.0,
-              length=(1, 6)),
-    ParamSpec('kd', DOUBLE_ARRAY, [400.0], 'N s/m',
-              'stroke-rate gain of the actuator PD, shared or per leg', low=0.0,
-              length=(1, 6)),
+              'stroke gain of the actuator PD, shared (1 value) or per leg A..F (6); 2e4: '
+              '50 um of stroke per newton of force error', low=0.0, length=(1, 6)),
+    ParamSpec('kd', DOUBLE_ARRAY, [2000.0], 'N s/m',
+              'stroke-rate gain of the actuator PD, shared or per leg; 2000 (with kp 2e4): '
+              'every mode of the paper\'s robot (actuator-space inertia 7.7 to 102 kg) decays '
+              'at 10 /s or faster', low=0.0, length=(1, 6)),
     ParamSpec('feedforward', BOOL, True, '',
               'add the inverse-dynamics force f to the PD command'),
     ParamSpec('max_effort', DOUBLE_ARRAY, [0.0], 'N',

@@ -38,7 +38,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help='override a model or sim.* parameter of the simulated robot '
                         '(repeatable)')
     p.add_argument('--kp', type=float, help='stroke gain, N/m (default 2e4)')
-    p.add_argument('--kd', type=float, help='stroke-rate gain, N s/m (default 400)')
+    p.add_argument('--kd', type=float, help='stroke-rate gain, N s/m (default 2000)')
     p.add_argument('--no-feedforward', action='store_true', help='PD only')
     p.add_argument('--max-effort', type=float, help='clip the command to +-N (0: none)')
     mode = p.add_mutually_exclusive_group()

@@ -227,18 +227,27 @@ def open_loop(model: RobotModel, plant: Plant, scenario: str, duration: float = 
     """Drive ``plant`` with the library's forces of ``model`` for ``scenario``, evaluated at
     every physics step's midpoint (and tau_lock the same way, with the lock off and
     ``sim.apply_lock_torque``); errors recorded at ``record_hz``."""
-    dt = plant.dt
+    def forces(t_mid):
+        res = inverse_dynamics(model, scenario_state(scenario, t_mid, model.h))
+        return res.force, res.lock_torque
+    return _drive(plant, model, scenario, duration, record_hz, _blocks(forces, plant.dt),
+                  'open')
+
+
+def _blocks(forces, dt: float):
+    """``force_at(i0, i1)``: forces and lock torques of steps i0 .. i1 - 1 at their midpoints,
+    from ``forces(t_mid)`` called once per :data:`OPEN_LOOP_BLOCK` steps."""
     block: dict = {}
 
-    def force_at(i0, i1):  # steps i0 .. i1 - 1, at their midpoints, computed in blocks
+    def force_at(i0, i1):
         b0 = block.get('start')
         if b0 is None or not (b0 <= i0 and i1 <= b0 + len(block['force'])):
             b0 = i0
             t_mid = (np.arange(i0, i0 + max(OPEN_LOOP_BLOCK, i1 - i0)) + 0.5) * dt
-            res = inverse_dynamics(model, scenario_state(scenario, t_mid, model.h))
-            block.update(start=b0, force=res.force, tau=res.lock_torque)
+            f, tau = forces(t_mid)
+            block.update(start=b0, force=f, tau=tau)
         return block['force'][i0 - b0:i1 - b0], block['tau'][i0 - b0:i1 - b0]
-    return _drive(plant, model, scenario, duration, record_hz, force_at, 'open')
+    return force_at
 
 
 @dataclass(frozen=True)
@@ -360,11 +369,8 @@ def forces_loop(table: ForceTable, plant: Plant, scenario: str, duration: float 
                 record_hz: float = 1000.0) -> LoopResult:
     """Drive ``plant`` open loop with ``table``'s forces, linearly interpolated at every
     physics step's midpoint and held at the ends; errors against ``scenario``."""
-    dt = plant.dt
-
-    def force_at(i0, i1):
-        return table.at((np.arange(i0, i1) + 0.5) * dt)
-    return _drive(plant, plant.model, scenario, duration, record_hz, force_at, 'forces')
+    return _drive(plant, plant.model, scenario, duration, record_hz,
+                  _blocks(table.at, plant.dt), 'forces')
 
 
 def write_series_csv(path: str, result: LoopResult) -> None:
