@@ -37,8 +37,8 @@ from ..model import LEG_NAMES, RobotModel
 from .builder import PlantLayout, SimSettings, build, sim_settings
 
 CHECK_EVERY = 10
-"""The loop-closure residual is checked against ``sim.max_residual_m`` every this many steps
-(finiteness every step)."""
+"""The state's finiteness and the loop-closure residual (against ``sim.max_residual_m``) are
+checked every this many steps."""
 
 
 def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -87,13 +87,15 @@ class Plant:
         self.mj_data = mujoco.MjData(self.mj_model)
         lay: PlantLayout = self.layout
         self._act = lay.actuators
+        if not np.array_equal(self._act, np.arange(6)):  # pragma: no cover - built so
+            raise RuntimeError('actuators are not the first six controls')
+        self._ctrl = self.mj_data.ctrl[:6]  # a view: writing it sets the motor forces
         self._slide_q = lay.slide_qpos
         self._slide_d = lay.slide_dof
         self._sites = lay.site_pairs
         self._base_joints = np.array([
             mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_JOINT, f'{leg}_k')
             for leg in LEG_NAMES])
-        self._applied = np.zeros(6)
         self._lock_torque = 0.0
         self.diverged: str | None = None
         self.steps = 0
@@ -113,7 +115,7 @@ class Plant:
     @property
     def applied_force(self) -> np.ndarray:
         """The six forces applied over the last step (N, A..F), a copy."""
-        return self._applied.copy()
+        return self._ctrl.copy()
 
     @property
     def applied_lock_torque(self) -> float:
@@ -145,7 +147,6 @@ class Plant:
         d.qpos[:] = qpos
         d.time = float(time)
         self._set_qvel(Gd, w, q)
-        self._applied[:] = 0.0
         self._lock_torque = 0.0
         d.ctrl[:] = 0.0
         d.xfrc_applied[:] = 0.0
@@ -281,20 +282,19 @@ class Plant:
     def _step_checked(self, f: np.ndarray, tau: float) -> bool:
         if self.diverged is not None:
             return False
-        m, d = self.mj_model, self.mj_data
-        d.ctrl[self._act] = f
+        d = self.mj_data
+        self._ctrl[:] = f
         if tau != self._lock_torque:
             d.xfrc_applied[self.layout.lower_body, 5] = tau
             self._lock_torque = float(tau)
-        self._applied[:] = f
-        mujoco.mj_step(m, d)
+        mujoco.mj_step(self.mj_model, d)
         self.steps += 1
-        # cheap every step (a sum is non-finite if any element is); the residual, from the
-        # positions MuJoCo computed at the start of the step, every CHECK_EVERY steps
-        if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())):
-            self.diverged = f'non-finite state at t = {d.time:.6g} s'
-            return False
+        # every CHECK_EVERY steps: a non-finite state stays non-finite, so nothing is missed;
+        # the residual is that of the positions MuJoCo computed at the start of the step
         if self.steps % CHECK_EVERY == 0:
+            if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())):
+                self.diverged = f'non-finite state at t = {d.time:.6g} s'
+                return False
             return self._check_residual()
         return True
 
