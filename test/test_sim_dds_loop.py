@@ -61,7 +61,9 @@ def test_lockstep_feedforward_beats_pd_and_runs_repeat(loop):
     # deterministic: the same states at the same times of the motion, run after run (the
     # motion starts when the setpoint publisher does, so stamps are compared from there)
     assert np.array_equal(ff.t, again.t)
-    assert np.max(np.abs(ff.stroke - again.stroke)) <= 1e-9, text
+    diff = np.max(np.abs(ff.stroke - again.stroke), axis=1)
+    assert diff.max() <= 1e-9, \
+        f'runs differ by {diff.max():.3g} m from t = {ff.t[np.argmax(diff > 1e-9)]:.3f} s\n{text}'
     assert np.max(np.abs(ff.position - again.position)) <= 1e-9
     assert np.max(np.abs(ff.orientation - again.orientation)) <= 1e-9
 
@@ -94,13 +96,13 @@ def test_real_time_feedforward_beats_pd(loop):
         _, e, factors = real_time_run(loop, ff)
         rtf = [f for f, _ in factors if np.isfinite(f)]
         dropped = max([d for _, d in factors], default=0)
-        held = len(e.t) >= 0.9 * DURATION_S * cl.RATE_HZ and dropped == 0 \
-            and (not rtf or min(rtf) >= 0.95)
+        held = bool(rtf) and min(rtf) >= 0.95 and dropped == 0
         if not held:
             pytest.skip(f'this machine did not hold real time (feedforward {ff}: {len(e.t)} '
                         f'states in {DURATION_S:g} s, real-time factors {rtf}, backlog '
                         f'dropped {dropped} times); the lockstep test covers the claim')
         results[ff] = e.summary()
+        results[ff]['states'] = len(e.t)
     text = cl.comparison_text(results[True], results[False], 'real time')
     assert results[False]['max_stroke_error_m'] >= 5.0 * results[True]['max_stroke_error_m'], \
         text

@@ -94,7 +94,7 @@ NODE_NAME = 'hybrid_robot_sim'
 
 MAX_CATCHUP_PERIODS = 20
 """Real time: at most this many control periods are stepped per timer tick."""
-LOCKSTEP_IDLE_S = 0.2
+LOCKSTEP_IDLE_S = 0.5
 """Lockstep, before the first command: the clock advances one control period this often."""
 COMMAND_TIMEOUT_S = 0.1
 """No valid command for this long (wall time): diagnostics report the stale input (WARN)."""
