@@ -27,6 +27,7 @@ VARIANTS = {
     'tangential': {'geometry.lower_first_axis': 'tangential'},
     'cross_mass': {'inertia.cross_mass': 0.3, 'inertia.cross_diagonal': [0.004, 0.005, 0.007]},
     'cross_point_mass': {'inertia.cross_mass': 0.3, 'inertia.reference': 'com'},
+    'tilted_gravity': {'gravity': [2.0, -1.0, -9.5]},
 }
 T = time_grid(0.1, 3.0)
 
