@@ -124,3 +124,18 @@ def test_lockstep_lock_off_with_the_nodes_lock_torque(loop):
     s = e.summary()
     assert yaw.max() <= 1e-3, f'lower platform yawed {yaw.max():.3g} rad'
     assert s['max_position_error_m'] <= 1e-4, s
+
+
+def test_closed_loop_demo_runs(tmp_path):
+    """``make demo``'s closed-loop part as a user runs it (a short motion): exit status 0,
+    both runs' errors side by side, the plot written."""
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, '-m', 'hybrid_robot_dynamics.ros.closed_loop_demo',
+                           '--out', str(tmp_path), '--duration', '0.3'],
+                          env=rh.ros_env(), capture_output=True, text=True, timeout=150,
+                          stdin=subprocess.DEVNULL, check=False)
+    assert proc.returncode == 0, f'stdout:\n{proc.stdout}\nstderr:\n{proc.stderr}'
+    assert 'Traceback' not in proc.stderr, proc.stderr
+    assert 'feedforward+PD' in proc.stdout and 'PD only' in proc.stdout, proc.stdout
+    assert (tmp_path / 'closed_loop.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
