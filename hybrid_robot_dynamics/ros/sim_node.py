@@ -601,6 +601,7 @@ class SimNode(Node):
             ('lock torque applied', str(self._use_lock_torque).lower()),
             ('lock torque (N m)', f'{self._lock_torque:.6g}'),
             ('lock torques received', str(self._lock_received)),
+            ('lock torques refused', str(self._lock_refused)),
             ('lock torques late', str(self._lock_late)),
             ('backlog dropped (ticks)', str(self._slips)),
             ('real-time ticks', str(self._tick_count)),
