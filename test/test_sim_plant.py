@@ -127,6 +127,7 @@ def test_bad_forces_are_refused_and_the_state_is_kept():
         assert plant.step([66.03125] * 3 + [-2.59351] * 3)
     before = (plant.mj_data.qpos.copy(), plant.mj_data.qvel.copy(), plant.time)
     for bad in ([math.nan] + [0.0] * 5, [0.0] * 5 + [math.inf], [0.0] * 5, [0.0] * 7,
+                [2e9] + [0.0] * 5,
                 'abc', [[0.0] * 6], None):
         with pytest.raises(StateError) as info:
             plant.step(bad)

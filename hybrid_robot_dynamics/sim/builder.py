@@ -229,8 +229,9 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
     opt.gravity = np.array(model.gravity, dtype=float)
     # no contacts; no constraint islands (one island of 18-27 rows: discovering it only
     # costs time)
+    # never an automatic reset to the home pose on a bad state: the plant reports divergence
     opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) \
-        | int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+        | int(mujoco.mjtDisableBit.mjDSBL_ISLAND) | int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     opt.jacobian = int(mujoco.mjtJacobian.mjJAC_DENSE)
     opt.solver = int(mujoco.mjtSolver.mjSOL_NEWTON)
     opt.iterations = 50

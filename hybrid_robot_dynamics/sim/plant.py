@@ -10,7 +10,8 @@ lower platform (what the translation lock would exert).
   ``step`` one physics step with six forces held over it, ``advance`` a control period,
   ``run`` a sequence of per-step forces, ``run_function`` forces of a function evaluated at
   every step's midpoint; read-outs ``actuators``, ``platforms``,
-  ``residual``, ``leg_points``. A non-finite or wrongly shaped force is refused with a
+  ``residual``, ``leg_points``. A non-finite, wrongly shaped or absurd (beyond
+  :data:`MAX_FORCE`) force is refused with a
   :class:`~hybrid_robot_dynamics.errors.StateError` and the plant keeps its state; a
   divergence (non-finite state, loop-closure residual above ``sim.max_residual_m``) stops
   the stepping and sets :attr:`Plant.diverged` to the reason.
@@ -36,6 +37,7 @@ from ..kinematics import joint_positions, quaternion_to_matrix
 from ..model import LEG_NAMES, RobotModel
 from .builder import PlantLayout, SimSettings, build, sim_settings
 
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 CHECK_EVERY = 10
 """The state's finiteness and the loop-closure residual (against ``sim.max_residual_m``) are
 checked every this many steps."""
@@ -59,8 +61,30 @@ def two_axis_angles(M: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float,
     return q1, q2
 
 
-def _as_vector(name: str, value: Any, n: int) -> np.ndarray:
-    """``value`` as a finite float vector of length n, else a StateError naming it."""
+MAX_FORCE = 1e9
+"""Largest force (N) or lock torque (N m) magnitude the plant takes; beyond it MuJoCo's own
+bound (1e10) would zero the control and warn."""
+
+_WARNINGS: list[str] = []
+
+
+def _collect_warning(text) -> None:
+    """MuJoCo's warnings, kept (bounded) instead of written to a MUJOCO_LOG.TXT in the
+    current directory; a plant's divergence reason quotes the newest."""
+    _WARNINGS.append(' '.join(str(text).split())[:200])
+    del _WARNINGS[:-10]
+
+
+def _install_warning_handler() -> None:
+    """Route MuJoCo's warnings to :func:`_collect_warning`, unless the process has installed
+    its own handler (a node logging them, say)."""
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_collect_warning)
+
+
+def _as_vector(name: str, value: Any, n: int, bound: float | None = None) -> np.ndarray:
+    """``value`` as a finite float vector of length n (each |x| <= bound if given), else a
+    StateError naming it."""
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -69,6 +93,8 @@ def _as_vector(name: str, value: Any, n: int) -> np.ndarray:
         raise StateError(name, value, f'expected {n} numbers, got shape {arr.shape}')
     if not np.all(np.isfinite(arr)):
         raise StateError(name, value, 'must be finite (NaN or inf refused)')
+    if bound is not None and np.any(np.abs(arr) > bound):
+        raise StateError(name, value, f'beyond +-{bound:g}')
     return arr
 
 
@@ -81,6 +107,7 @@ class Plant:
     """
 
     def __init__(self, model: RobotModel, sim: Mapping[str, Any] | SimSettings | None = None):
+        _install_warning_handler()
         self.model = model
         self.settings: SimSettings = sim_settings(sim)
         self.mj_model, self.layout = build(model, self.settings)
@@ -275,8 +302,8 @@ class Plant:
         Raises :class:`StateError` naming the value for a force that is not six finite
         numbers or a non-finite lock torque; the plant keeps its last good state.
         """
-        f = _as_vector('force', force, 6)
-        tau = _as_vector('lock_torque', [lock_torque], 1)[0]
+        f = _as_vector('force', force, 6, MAX_FORCE)
+        tau = _as_vector('lock_torque', [lock_torque], 1, MAX_FORCE)[0]
         return self._step_checked(f, tau)
 
     def _step_checked(self, f: np.ndarray, tau: float) -> bool:
@@ -292,8 +319,10 @@ class Plant:
         # every CHECK_EVERY steps: a non-finite state stays non-finite, so nothing is missed;
         # the residual is that of the positions MuJoCo computed at the start of the step
         if self.steps % CHECK_EVERY == 0:
-            if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())):
-                self.diverged = f'non-finite state at t = {d.time:.6g} s'
+            if not (math.isfinite(d.qvel.sum()) and math.isfinite(d.qpos.sum())) \
+                    or d.warning[_BADQACC].number:
+                last = f' (MuJoCo: {_WARNINGS[-1]})' if _WARNINGS else ''
+                self.diverged = f'non-finite state at t = {d.time:.6g} s{last}'
                 return False
             return self._check_residual()
         return True
@@ -313,8 +342,8 @@ class Plant:
         """Hold ``force`` (6,) for ``n_steps`` physics steps (default: one control period,
         ``sim.control_period_s``). Returns the number of steps taken (fewer on divergence).
         """
-        f = _as_vector('force', force, 6)
-        tau = _as_vector('lock_torque', [lock_torque], 1)[0]
+        f = _as_vector('force', force, 6, MAX_FORCE)
+        tau = _as_vector('lock_torque', [lock_torque], 1, MAX_FORCE)[0]
         n = self.settings.steps_per_control if n_steps is None else int(n_steps)
         for i in range(n):
             if not self._step_checked(f, tau):
@@ -330,11 +359,12 @@ class Plant:
         T = np.zeros(len(F)) if lock_torques is None else np.asarray(lock_torques, float)
         if T.shape != (len(F),):
             raise StateError('lock_torques', f'shape {T.shape}', f'expected ({len(F)},)')
-        bad = ~np.isfinite(F).all(axis=1) | ~np.isfinite(T)
+        with np.errstate(invalid='ignore'):
+            bad = ~(np.abs(F) <= MAX_FORCE).all(axis=1) | ~(np.abs(T) <= MAX_FORCE)
         if bad.any():
             i = int(np.argmax(bad))
             raise StateError('forces', F[i].tolist() + [float(T[i])],
-                             f'row {i} is not finite (NaN or inf refused)')
+                             f'row {i} is not finite or beyond +-{MAX_FORCE:g} (refused)')
         for i in range(len(F)):
             if not self._step_checked(F[i], T[i]):
                 return i
