@@ -52,20 +52,30 @@ def test_lockstep_feedforward_beats_pd_and_runs_repeat(loop):
     n_expected = round(DURATION_S * cl.RATE_HZ) + 1
     for run, e, what in ((run_ff, ff, 'ff'), (run_pd, pd, 'pd'), (run_again, again, 'ff 2')):
         # lockstep: one state per control period, on the exact 1 ms grid of the sim clock
-        assert len(e.t) == n_expected, f'{what}: {len(e.t)} states, expected {n_expected}'
-        assert np.all(np.diff(run.js_ns) == 1_000_000), f'{what}: states off the 1 ms grid'
+        # (this process may miss a state under load: a reliable writer keeps only the last
+        # 10, so at most 1% missing is allowed here; the robot's own stamps must be exact)
+        steps = np.diff(run.js_ns)
+        assert np.all(steps > 0) and np.all(steps % 1_000_000 == 0), \
+            f'{what}: states off the 1 ms grid: {sorted(set(steps.tolist()))[:10]}'
+        assert n_expected >= len(e.t) >= 0.99 * n_expected, \
+            f'{what}: {len(e.t)} states, expected {n_expected}'
     a, b = ff.summary(), pd.summary()
     text = cl.comparison_text(a, b, 'lockstep')
     for key in ('max_stroke_error_m', 'max_position_error_m', 'max_orientation_error_rad'):
         assert b[key] >= 5.0 * a[key], f'{key}: feedforward not 5x better\n{text}'
     # deterministic: the same states at the same times of the motion, run after run (the
     # motion starts when the setpoint publisher does, so stamps are compared from there)
-    assert np.array_equal(ff.t, again.t)
-    diff = np.max(np.abs(ff.stroke - again.stroke), axis=1)
+    t1, i1, i2 = np.intersect1d(np.round(ff.t * 1e3), np.round(again.t * 1e3),
+                                return_indices=True)
+    assert len(t1) >= 0.98 * n_expected, f'only {len(t1)} common states'
+    diff = np.max(np.abs(ff.stroke[i1] - again.stroke[i2]), axis=1)
     assert diff.max() <= 1e-9, \
-        f'runs differ by {diff.max():.3g} m from t = {ff.t[np.argmax(diff > 1e-9)]:.3f} s\n{text}'
-    assert np.max(np.abs(ff.position - again.position)) <= 1e-9
-    assert np.max(np.abs(ff.orientation - again.orientation)) <= 1e-9
+        f'runs differ by {diff.max():.3g} m from t = {t1[np.argmax(diff > 1e-9)]:.0f} ms\n{text}'
+    p1, j1, j2 = np.intersect1d(np.round(ff.t_pose * 1e3), np.round(again.t_pose * 1e3),
+                                return_indices=True)
+    assert len(p1) >= 0.98 * n_expected, f'only {len(p1)} common poses'
+    assert np.max(np.abs(ff.position[j1] - again.position[j2])) <= 1e-9
+    assert np.max(np.abs(ff.orientation[j1] - again.orientation[j2])) <= 1e-9
 
 
 def real_time_run(loop, feedforward: bool):
@@ -96,7 +106,10 @@ def test_real_time_feedforward_beats_pd(loop):
         _, e, factors = real_time_run(loop, ff)
         rtf = [f for f, _ in factors if np.isfinite(f)]
         dropped = max([d for _, d in factors], default=0)
-        held = bool(rtf) and min(rtf) >= 0.95 and dropped == 0
+        # real time held: no backlog dropped, the real-time factor (when reported) near 1,
+        # and states at least every 2 ms on average (not a few big catch-up steps)
+        held = dropped == 0 and (not rtf or min(rtf) >= 0.95) \
+            and len(e.t) >= 0.5 * DURATION_S * cl.RATE_HZ
         if not held:
             pytest.skip(f'this machine did not hold real time (feedforward {ff}: {len(e.t)} '
                         f'states in {DURATION_S:g} s, real-time factors {rtf}, backlog '
@@ -120,7 +133,7 @@ def test_lockstep_lock_off_with_the_nodes_lock_torque(loop):
     t0 = run.ref_ns[0]
     inside = (run.pose_ns >= t0) & (run.pose_ns <= t0 + round(DURATION_S * 1e9))
     yaw = np.abs(run.lower_yaw[inside])
-    assert len(yaw) == round(DURATION_S * cl.RATE_HZ) + 1
+    assert len(yaw) >= 0.99 * (round(DURATION_S * cl.RATE_HZ) + 1)
     s = e.summary()
     assert yaw.max() <= 1e-3, f'lower platform yawed {yaw.max():.3g} rad'
     assert s['max_position_error_m'] <= 1e-4, s

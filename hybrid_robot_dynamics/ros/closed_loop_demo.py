@@ -444,7 +444,11 @@ def main(argv=None) -> int:
     finally:
         listener.close()
     ff, pd = summaries['feedforward + PD'], summaries['PD only']
+    from ..params import CONTROLLER_PARAMETERS, defaults
+    gains = defaults(CONTROLLER_PARAMETERS)
     print(comparison_text(ff, pd, mode))
+    print(f'gains in both passes (the controller\'s defaults): kp {gains["kp"]} N/m, '
+          f'kd {gains["kd"]} N s/m')
     out = pathlib.Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
     plot(out / 'closed_loop.png', results,
