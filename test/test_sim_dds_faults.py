@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 import ros_helpers as rh
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseArray
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
 
 from hybrid_robot_dynamics import default_model, inverse_dynamics_one
 from hybrid_robot_dynamics.interface import ACTUATOR_NAMES
@@ -65,6 +67,8 @@ def side():
         side.subscribe(DiagnosticArray, '/diagnostics', qos=1000)
         side.subscribe(JointState, 'joint_states', qos=1000)
         side.subscribe(Float64MultiArray, 'actuator_commands', qos=1000)
+        side.subscribe(PoseArray, 'platform_poses', qos=100)
+        side.subscribe(MarkerArray, 'robot_markers', qos=100)
         yield side
 
 
@@ -88,6 +92,28 @@ def test_bad_commands_refused_last_good_held_and_divergence_reported(side):
                           'the good command applied')
         wait_diag(side, 'simulated robot', lambda st, kv: kv['state'] == 'running', d0,
                   'running after the first command')
+        # poses in base_link: G at home, H = G + (0, 0, h), level; markers: base, platforms
+        # and six legs, the lower legs (pushing) red, the upper legs (pulling) blue
+        poses = side.wait_count('platform_poses', 1, WAIT_S)[-1]
+        assert poses.header.frame_id == 'base_link' and len(poses.poses) == 2
+        lo, up = poses.poses
+        np.testing.assert_allclose([lo.position.x, lo.position.y, lo.position.z], HOME,
+                                   atol=1e-6)
+        np.testing.assert_allclose([up.position.x, up.position.y, up.position.z],
+                                   (0.0, 0.0, 2 * MODEL.h), atol=1e-6)
+        np.testing.assert_allclose([up.orientation.x, up.orientation.y, up.orientation.z,
+                                    up.orientation.w], (0.0, 0.0, 0.0, 1.0), atol=1e-6)
+        markers = side.wait_message('robot_markers', lambda m: any(
+            mk.ns == 'leg_A' and mk.color.r > mk.color.b for mk in m.markers), 0, WAIT_S,
+            'markers with the command applied').markers
+        by_ns = {mk.ns: mk for mk in markers}
+        assert set(by_ns) == {'base', 'lower_platform', 'upper_platform'} | {
+            f'leg_{leg}' for leg in 'ABCDEF'}
+        for leg in 'ABC':
+            assert by_ns[f'leg_{leg}'].color.r > by_ns[f'leg_{leg}'].color.b
+        for leg in 'DEF':
+            assert by_ns[f'leg_{leg}'].color.b > by_ns[f'leg_{leg}'].color.r
+        assert all(len(by_ns[f'leg_{leg}'].points) == 2 for leg in 'ABCDEF')
         bad = [([math.nan] + list(STATIC[1:]), 'actuator_commands.data[0]', 'not finite'),
                (list(STATIC[:5]), 'actuator_commands.data', 'got 5 values'),
                (list(STATIC) + [1.0], 'actuator_commands.data', 'got 7 values'),
