@@ -89,9 +89,9 @@ def real_time_run(loop, feedforward: bool):
         for st in msg.status:
             if st.name.endswith('simulated robot'):
                 kv = {k.key: k.value for k in st.values}
-                if kv.get('state') == 'running':
+                if kv.get('state') != 'waiting for the first command':
                     factors.append((float(kv['real-time factor']),
-                                    int(kv['backlog dropped (ticks)'])))
+                                    int(kv['backlog dropped (ticks)']), kv['divergence']))
     sub = listener.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 100)
     try:
         run, e = one_run(loop, feedforward=feedforward, lockstep=False)
@@ -104,16 +104,19 @@ def test_real_time_feedforward_beats_pd(loop):
     results = {}
     for ff in (True, False):
         _, e, factors = real_time_run(loop, ff)
-        rtf = [f for f, _ in factors if np.isfinite(f)]
-        dropped = max([d for _, d in factors], default=0)
+        rtf = [f for f, _, _ in factors if np.isfinite(f) and f > 0]
+        dropped = max([d for _, d, _ in factors], default=0)
+        diverged = [x for _, _, x in factors if x]
         # real time held: no backlog dropped, the real-time factor (when reported) near 1,
         # and states at least every 2 ms on average (not a few big catch-up steps)
         held = dropped == 0 and (not rtf or min(rtf) >= 0.95) \
             and len(e.t) >= 0.5 * DURATION_S * cl.RATE_HZ
         if not held:
+            then = f', then diverged: {diverged[0]}' if diverged else ''
             pytest.skip(f'this machine did not hold real time (feedforward {ff}: {len(e.t)} '
                         f'states in {DURATION_S:g} s, real-time factors {rtf}, backlog '
-                        f'dropped {dropped} times); the lockstep test covers the claim')
+                        f'dropped {dropped} times{then}); the lockstep test covers the claim')
+        assert not diverged, f'the loop diverged in real time: {diverged[0]}'
         results[ff] = e.summary()
         results[ff]['states'] = len(e.t)
     text = cl.comparison_text(results[True], results[False], 'real time')
