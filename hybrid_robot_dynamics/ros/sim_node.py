@@ -92,8 +92,11 @@ from .signals import shutdown_on_signals
 
 NODE_NAME = 'hybrid_robot_sim'
 
-MAX_CATCHUP_PERIODS = 20
-"""Real time: at most this many control periods are stepped per timer tick."""
+MAX_CATCHUP_PERIODS = 4
+"""Real time: at most this many control periods are stepped per timer tick. A starved process
+drops the rest of its backlog (real-time factor below 1) rather than hold one command over
+many periods, which a stiff PD loop does not survive (measured: 20 periods at kd 2000 N s/m
+diverged)."""
 LOCKSTEP_IDLE_S = 0.5
 """Lockstep, before the first command: the clock advances one control period this often."""
 COMMAND_TIMEOUT_S = 0.1
