@@ -118,7 +118,8 @@ def test_bad_commands_refused_last_good_held_and_divergence_reported(side):
                (list(STATIC[:5]), 'actuator_commands.data', 'got 5 values'),
                (list(STATIC) + [1.0], 'actuator_commands.data', 'got 7 values'),
                (list(STATIC[:3]) + [math.inf] + list(STATIC[4:]), 'actuator_commands.data[3]',
-                'not finite')]
+                'not finite'),
+               (list(STATIC[:5]) + [2e9], 'actuator_commands.data[5]', 'beyond')]
         for k, (data, field, reason) in enumerate(bad, start=1):
             d0 = side.count('/diagnostics')
             js0 = side.count('joint_states')

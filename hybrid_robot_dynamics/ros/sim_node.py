@@ -10,7 +10,7 @@ Topics (names, types and QoS from :mod:`..interface`):
 
 * subscribes ``actuator_commands`` (``std_msgs/Float64MultiArray``, six forces A..F in N, the
   layout of a ros2_control effort command). Each command is held until the next. A command
-  that is not six finite values is refused: counted, named in the diagnostics, and the last
+  that is not six finite values (or beyond the plant's +-1e9 N) is refused: counted, named in the diagnostics, and the last
   good command is held; the plant never integrates a non-finite value.
 * with ``sim.apply_lock_torque`` (and ``sim.translation_lock`` false) subscribes ``lock_torque``
   (``geometry_msgs/WrenchStamped``, ``wrench.torque.z`` N m, the node's output) and applies it
@@ -164,7 +164,22 @@ def command_forces(data) -> np.ndarray:
         i = int(np.argmax(bad))
         raise CommandError(f'actuator_commands.data[{i}]', f.tolist(),
                            f'{f[i]!r} is not finite', leg='ABCDEF'[i])
+    big = np.abs(f) > MAX_FORCE
+    if big.any():
+        i = int(np.argmax(big))
+        raise CommandError(f'actuator_commands.data[{i}]', f.tolist(),
+                           f'{f[i]!r} is beyond +-{MAX_FORCE:g} N', leg='ABCDEF'[i])
     return f
+
+
+def _max_force() -> float:
+    from ..sim.plant import MAX_FORCE as limit
+    return float(limit)
+
+
+MAX_FORCE = _max_force()
+"""Largest |force| (N) or |lock torque| (N m) the plant integrates; a larger command is
+refused like a non-finite one."""
 
 
 def _build_plant(values: dict):
@@ -337,9 +352,10 @@ class SimNode(Node):
     def _on_lock_torque(self, msg: WrenchStamped) -> None:
         self._lock_received += 1
         tau = msg.wrench.torque.z
-        if not math.isfinite(tau):
+        if not (math.isfinite(tau) and abs(tau) <= MAX_FORCE):
             self._lock_refused += 1
-            self._refuse(CommandError('lock_torque.wrench.torque.z', tau, 'not finite'))
+            self._refuse(CommandError('lock_torque.wrench.torque.z', tau,
+                                      f'not finite or beyond +-{MAX_FORCE:g} N m'))
             return
         self._lock_torque = float(tau)
         s = msg.header.stamp
