@@ -35,11 +35,13 @@ setup(
     ],
     # The node executables are scripts, not console_scripts: their first line blocks SIGINT
     # and SIGTERM before the heavy imports (hybrid_robot_dynamics.ros.runtime takes them).
-    scripts=['scripts/inverse_dynamics_node', 'scripts/setpoint_publisher'],
+    scripts=['scripts/inverse_dynamics_node', 'scripts/setpoint_publisher',
+             'scripts/hybrid_robot_sim', 'scripts/actuator_controller'],
     cmdclass={'build_scripts': BuildScripts},
     # mcap: the bag verbs' MCAP reader/writer; zstandard, lz4: chunk compression (imported
-    # by mcap and by the bulk writer).
-    install_requires=['setuptools', 'numpy', 'pyyaml', 'mcap', 'zstandard', 'lz4'],
+    # by mcap and by the bulk writer); mujoco: the simulated robot (hybrid_robot_dynamics/sim,
+    # hybrid_robot_sim). The core library imports numpy only.
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'mcap', 'zstandard', 'lz4', 'mujoco'],
     # Not tests_require: colcon test / setuptools reject it nowadays.
     extras_require={'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'rosbags']},
     zip_safe=True,

@@ -132,7 +132,7 @@ def declare_table(node, table: Iterable[ParamSpec]) -> dict[str, Any]:
                     DOUBLE_ARRAY: f'an array of {spec.length} doubles (write e.g. [0.0, 1.0])',
                     STRING: f'a string, {spec.range_text()}',
                     INTEGER: f'an integer, {spec.range_text()}',
-                    BOOL: 'true or false'}[spec.type]
+                    BOOL: 'a bool (true or false)'}[spec.type]
             raise ParameterError(spec.name, given.value if given is not None else None,
                                  f'expected {want}, got {describe_type(given)} in the '
                                  'parameter overrides (params file or -p)') from None
