@@ -144,7 +144,7 @@ class Listener:
         from sensor_msgs.msg import JointState
 
         from .. import interface as itf
-        from .node import BackgroundSpin
+        from .runtime import BackgroundSpin
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
