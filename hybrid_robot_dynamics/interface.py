@@ -69,8 +69,10 @@ SETPOINT_QOS = QosSpec(depth=100)
 """The setpoint subscription: reliable, keeps up to 100 setpoints (0.1 s at 1 kHz), so that a
 scheduling stall delays setpoints instead of dropping them."""
 DIAGNOSTICS_QOS = QosSpec(depth=10)
-SENSOR_QOS = QosSpec(depth=10)
-"""Measured states of the (simulated) robot: reliable, keep last 10."""
+SENSOR_QOS = QosSpec(depth=100)
+"""Measured states of the (simulated) robot: reliable, keep last 100 (0.1 s at 1 kHz), so that a
+subscriber stalled for a moment (a recorder, a plot) gets every state late instead of losing
+some; the controller takes the newest."""
 CLOCK_QOS = QosSpec(depth=10)
 
 # -- topics -----------------------------------------------------------------------------------
