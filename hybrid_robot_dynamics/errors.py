@@ -34,8 +34,8 @@ class HybridRobotError(ValueError):
         if leg is not None:
             where.append(f'leg {leg}')
         loc = f' ({", ".join(where)})' if where else ''
-        shown = '' if value is None else f' (value: {_short(value)})'
-        super().__init__(f'{_cut(str(field))}{loc}: {reason}{shown}')
+        quoted = '' if value is None else f' (value: {shown(value)})'
+        super().__init__(f'{cut(str(field))}{loc}: {reason}{quoted}')
 
 
 MAX_QUOTED = 200
@@ -84,18 +84,19 @@ class _BoundedRepr(reprlib.Repr):
 _REPR = _BoundedRepr()
 
 
-def _cut(text: str) -> str:
+def cut(text: str) -> str:
+    """``text`` up to :data:`MAX_QUOTED` characters (``...`` marks a cut)."""
     return text if len(text) <= MAX_QUOTED else text[:MAX_QUOTED - 3] + '...'
 
 
-def _short(value) -> str:
+def shown(value) -> str:
     """``repr(value)`` up to :data:`MAX_QUOTED` characters, at a cost bounded whatever the
     value's size (a huge or deeply nested value is never rendered whole)."""
     try:
         text = _REPR.repr(value)
     except Exception:  # noqa: BLE001 - a message must never fail
         text = f'<{type(value).__name__}>'
-    return _cut(text)
+    return cut(text)
 
 
 class ParameterError(HybridRobotError):

@@ -16,6 +16,7 @@ import time
 from typing import Sequence, TextIO
 
 from .. import msgtypes as msgdefs
+from ..errors import cut
 from .errors import BagError, TopicError
 from .reader import BagReader
 
@@ -23,9 +24,6 @@ ACK_TIMEOUT_S = 5.0
 SETTLE_S = 0.2
 """Pause after the subscribers matched, so that their side of discovery completes too."""
 
-
-def _short(text: str, n: int = 200) -> str:
-    return text if len(text) <= n else text[:n] + '...'
 
 
 def check_topic_name(name: str, what: str) -> str:
@@ -44,7 +42,7 @@ def check_topic_name(name: str, what: str) -> str:
     elif any(t[0].isdigit() for t in tokens):
         bad = 'has a token starting with a digit'
     if bad:
-        raise BagError(f'{what} {_short(name)!r}: not a valid ROS 2 topic name ({bad})')
+        raise BagError(f'{what} {cut(name)!r}: not a valid ROS 2 topic name ({bad})')
     return full
 
 
@@ -52,7 +50,7 @@ def parse_remap(text: str) -> tuple[str, str]:
     """``FROM:=TO`` -> ``('/FROM', '/TO')``; both must be valid ROS 2 topic names."""
     src, sep, dst = text.partition(':=')
     if not sep or not src or not dst:
-        raise BagError(f'--remap {_short(text)!r}: expected FROM:=TO')
+        raise BagError(f'--remap {cut(text)!r}: expected FROM:=TO')
     return (check_topic_name(src, '--remap FROM'), check_topic_name(dst, '--remap TO'))
 
 
@@ -108,7 +106,7 @@ def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name
         try:
             classes[name] = msgdefs.message_class(type_name)
         except msgdefs.MessageTypeError as err:
-            raise BagError(f'{reader.path}: topic {name}: type {_short(type_name)!r} refused: '
+            raise BagError(f'{reader.path}: topic {name}: type {cut(type_name)!r} refused: '
                            f'{err}') from None
     stop = {'flag': False}
 

@@ -52,6 +52,7 @@ from mcap.stream_reader import (MAGIC_SIZE, CRCValidationError, StreamReader,
 
 from .. import safe_yaml
 from . import layout
+from ..errors import cut
 from .errors import BagFormatError, BagNotFoundError, TopicError
 
 RECORD_LIMIT = 1 << 30
@@ -182,9 +183,6 @@ class _Stats:
         self.end = hi if self.end is None else max(self.end, hi)
 
 
-def _short(text: str, n: int = 200) -> str:
-    return text if len(text) <= n else text[:n] + '...'
-
 
 class McapFile:
     """One MCAP file (see the module docstring). Raises :class:`BagNotFoundError` or
@@ -221,7 +219,7 @@ class McapFile:
             raise
         except (struct.error, ValueError, UnicodeDecodeError, McapError) as err:
             self._fh.close()
-            raise self._err(f'corrupt MCAP: {_short(str(err))}') from err
+            raise self._err(f'corrupt MCAP: {cut(str(err))}') from err
 
     # -- helpers -----------------------------------------------------------------------------
     def close(self) -> None:
@@ -295,7 +293,7 @@ class McapFile:
             self._fh.seek(0)
             summary = SeekingReader(self._fh, record_size_limit=RECORD_LIMIT).get_summary()
         except (McapError, struct.error, ValueError, UnicodeDecodeError) as err:
-            self._warn(f'unreadable MCAP summary ({_short(str(err))}); reading the data '
+            self._warn(f'unreadable MCAP summary ({cut(str(err))}); reading the data '
                        'section instead')
             return False
         if summary is None:
@@ -355,7 +353,7 @@ class McapFile:
             except RecordLengthLimitExceeded as err:
                 raise self._err(f'corrupt MCAP: record at byte {pos}: {err}') from err
             except (McapError, ValueError, UnicodeDecodeError) as err:
-                raise self._err(f'corrupt MCAP: record at byte {pos}: {_short(str(err))}'
+                raise self._err(f'corrupt MCAP: record at byte {pos}: {cut(str(err))}'
                                 ) from err
             if isinstance(rec, Chunk):
                 self.chunks.append(ChunkRef(self.index, order, pos, rec.message_start_time,
@@ -421,11 +419,11 @@ class McapFile:
             raise self._err(f'truncated MCAP: {where} runs past the end of the file (byte '
                             f'{self.size})') from err
         except (McapError, ValueError, UnicodeDecodeError) as err:
-            raise self._err(f'corrupt MCAP: {where}: {_short(str(err))}') from err
+            raise self._err(f'corrupt MCAP: {where}: {cut(str(err))}') from err
         if not isinstance(rec, Chunk):
             raise self._err(f'corrupt MCAP: no Chunk record at byte {ref.offset}')
         if rec.compression not in ('', 'zstd', 'lz4'):
-            raise self._err(f'{where}: unsupported compression {_short(rec.compression)!r}')
+            raise self._err(f'{where}: unsupported compression {cut(rec.compression)!r}')
         if rec.uncompressed_size > RECORD_LIMIT:
             raise self._err(f'corrupt MCAP: {where} claims {rec.uncompressed_size} bytes')
         try:
@@ -437,7 +435,7 @@ class McapFile:
             raise self._err(f'{where}: {err}') from err
         except Exception as err:  # zstd and lz4 raise their own error types
             raise self._err(f'corrupt MCAP: {where} does not decompress '
-                            f'({rec.compression or "none"}): {_short(str(err))}') from err
+                            f'({rec.compression or "none"}): {cut(str(err))}') from err
         if len(raw) != rec.uncompressed_size:
             raise self._err(f'corrupt MCAP: {where} holds {len(raw)} bytes, its record says '
                             f'{rec.uncompressed_size}')
@@ -584,7 +582,7 @@ def bag_files(path: Path, metadata: layout.BagMetadata) -> tuple[list[Path], lis
     warnings = []
     for name in metadata.relative_file_paths:
         p = Path(name)
-        where = f'{path / layout.METADATA_NAME}: file {_short(name)!r}'
+        where = f'{path / layout.METADATA_NAME}: file {cut(name)!r}'
         if p.is_absolute():
             raise BagFormatError(f'{where}: an absolute path (only files of the bag directory '
                                  'are read)')
@@ -614,13 +612,13 @@ class BagReader:
                 self.metadata = layout.read_metadata(self.path)
                 if self.metadata.storage_identifier not in ('mcap', ''):
                     raise BagFormatError(
-                        f'{self.path}: storage {_short(self.metadata.storage_identifier)!r} is '
+                        f'{self.path}: storage {cut(self.metadata.storage_identifier)!r} is '
                         'not supported (only mcap)')
                 if self.metadata.compression_mode or self.metadata.compression_format:
                     raise BagFormatError(
                         f'{self.path}: a compressed bag (compression_format '
-                        f'{_short(self.metadata.compression_format)!r}, compression_mode '
-                        f'{_short(self.metadata.compression_mode)!r}) is not supported; '
+                        f'{cut(self.metadata.compression_format)!r}, compression_mode '
+                        f'{cut(self.metadata.compression_mode)!r}) is not supported; '
                         'decompress it first (ros2 bag convert)')
                 files, warn = bag_files(self.path, self.metadata)
                 self.warnings += warn
@@ -766,8 +764,8 @@ class BagReader:
         if key is None:
             have = ', '.join(f'{t.name} ({t.type}, {t.message_count})'
                              for t in self.topics.values()) or 'none'
-            raise TopicError(f'{self.path}: no topic {_absolute(_short(name))} in the bag; its '
-                             f'topics: {_short(have, 1000)}')
+            raise TopicError(f'{self.path}: no topic {_absolute(cut(name))} in the bag; its '
+                             f'topics: {cut(have, 1000)}')
         info = self._all[key]
         if type_name is not None and info.type != type_name:
             raise TopicError(f'{self.path}: topic {info.name} has type {info.type}, expected '

@@ -48,14 +48,12 @@ descriptors; a change is validated whole and swapped in whole, or refused with t
 
 from __future__ import annotations
 
-import functools
 import gc
 import math
 import sys
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -64,7 +62,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .. import interface as itf
-from ..errors import HybridRobotError
+from ..errors import HybridRobotError, shown
 from ..params import CONTROLLER_PARAMETERS, coerce
 from ..sim.controller import actuator_command, controller_gains, stale_command
 from . import runtime
@@ -88,33 +86,6 @@ _NAMES = list(itf.ACTUATOR_NAMES)
 
 class InputError(HybridRobotError):
     """A refused ``actuator_states`` or ``joint_states`` message."""
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 200 else text[:197] + '...'
-
-def guarded(method):
-    """Wrap a callback: an exception never leaves it. During shutdown (the context already
-    invalid, e.g. a publish racing SIGINT) it is dropped silently, a SIGINT inside the
-    callback shuts the context down; anything else is logged (throttled) and the node stays
-    up."""
-    @functools.wraps(method)
-    def wrapper(self, *args):
-        try:
-            return method(self, *args)
-        except KeyboardInterrupt:
-            # SIGINT landed inside this callback: shut down as rclpy's handler does, the
-            # spin loop then ends and run() cleans up (no traceback from the executor)
-            rclpy.try_shutdown(context=self.context)
-            return None
-        except Exception as err:  # noqa: BLE001 - never die in a callback
-            if not self.context.ok():
-                return None
-            self.get_logger().error(f'{method.__name__}: internal error: {err!r}',
-                                    throttle_duration_sec=1.0)
-            return None
-    return wrapper
 
 
 def actuator_values(msg: JointState, topic: str, effort: bool
@@ -229,7 +200,7 @@ class ActuatorController(Node):
 
     # -- inputs -------------------------------------------------------------------------------
 
-    @guarded
+    @runtime.guarded
     def _on_reference(self, msg: JointState) -> None:
         self._counts['references received'] += 1
         try:
@@ -249,7 +220,7 @@ class ActuatorController(Node):
         if self._lockstep:
             self._try_pair()
 
-    @guarded
+    @runtime.guarded
     def _on_measurement(self, msg: JointState) -> None:
         self._counts['measurements received'] += 1
         try:
@@ -336,7 +307,7 @@ class ActuatorController(Node):
 
     # -- stale inputs and diagnostics ---------------------------------------------------------
 
-    @guarded
+    @runtime.guarded
     def _on_watchdog(self) -> None:
         now = time.monotonic()
         timeout = self._gains.input_timeout_s
@@ -364,7 +335,7 @@ class ActuatorController(Node):
         if self._diag_dirty and now - self._last_diag_mono >= DIAGNOSTICS_MIN_INTERVAL_S:
             self._publish_diagnostics()
 
-    @guarded
+    @runtime.guarded
     def _on_diagnostics_timer(self) -> None:
         gc.collect()
         self._publish_diagnostics()
@@ -398,7 +369,7 @@ class ActuatorController(Node):
             return WARN, 'waiting for ' + ' and '.join(missing) + ': publishing nothing'
         return OK, f'tracking ({"feedforward + PD" if g.feedforward else "PD only"})'
 
-    @guarded
+    @runtime.guarded
     def _publish_diagnostics(self) -> None:
         level, message = self._level()
         g = self._gains
@@ -422,7 +393,7 @@ class ActuatorController(Node):
             ('last rms feedback force (N)', f'{self._feedback_force:.6g}'),
             *((k, str(v)) for k, v in self._counts.items()),
             ('last refusal field', e.field if e else ''),
-            ('last refusal value', _short(e.value) if e else ''),
+            ('last refusal value', shown(e.value) if e else ''),
             ('last refusal reason', e.reason if e else ''),
         ]
         status = DiagnosticStatus(level=level, name=f'{self.get_name()}: actuator controller',
@@ -447,7 +418,7 @@ class ActuatorController(Node):
                 if p.type_ != ros_type(sp):
                     return SetParametersResult(
                         successful=False, reason=f'{p.name}: expected {sp.type}, got '
-                        f'{describe_type(p)} (value: {_short(p.value)})')
+                        f'{describe_type(p)} (value: {shown(p.value)})')
                 value = list(p.value) if sp.type == 'double_array' else p.value
                 values[p.name] = coerce(p.name, value, CONTROLLER_PARAMETERS)
             gains = controller_gains(values)

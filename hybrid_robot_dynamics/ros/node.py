@@ -79,7 +79,7 @@ from ..codec.encoder import (LimitError, OutputEncoder, OutputError, check_batch
                              clamped_batch, clamped_result)
 from ..codec.setpoint import SetpointCodec, message_error
 from ..dynamics import inverse_dynamics, inverse_dynamics_one
-from ..errors import HybridRobotError
+from ..errors import HybridRobotError, shown
 from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
 from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
@@ -548,17 +548,10 @@ class Rejection(NamedTuple):
 
     @classmethod
     def of(cls, err: HybridRobotError) -> Rejection:
-        return cls(str(err.field)[:200], _short(err.value), str(err.reason)[:1000],
+        return cls(str(err.field)[:200], shown(err.value), str(err.reason)[:1000],
                    str(err.leg or '')[:20])
 
 
-def _short(value, limit: int = 200) -> str:
-    """``repr(value)`` cut to ``limit`` characters; a long sequence is cut before its repr
-    is built (a rejected value may be a whole array)."""
-    if isinstance(value, (list, tuple)) and len(value) > limit:
-        value = type(value)(value[:limit])
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + '...'
 
 
 def main(args=None) -> int:

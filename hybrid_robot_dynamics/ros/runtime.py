@@ -21,6 +21,7 @@ system's default action.
 from __future__ import annotations
 
 import argparse
+import functools
 import gc
 import signal
 import sys
@@ -56,6 +57,29 @@ def take_signals() -> None:
 def signalled() -> bool:
     """Whether SIGINT or SIGTERM has arrived since :func:`take_signals`."""
     return bool(_signalled)
+
+
+def guarded(method):
+    """Wrap a callback: an exception never leaves it. During shutdown (the context already
+    invalid, e.g. a publish racing SIGINT) it is dropped silently, a SIGINT inside the
+    callback shuts the context down; anything else is logged (throttled) and the node stays
+    up."""
+    @functools.wraps(method)
+    def wrapper(self, *args):
+        try:
+            return method(self, *args)
+        except KeyboardInterrupt:
+            # SIGINT landed inside this callback: shut down as rclpy's handler does, the
+            # spin loop then ends and run() cleans up (no traceback from the executor)
+            rclpy.try_shutdown(context=self.context)
+            return None
+        except Exception as err:  # noqa: BLE001 - never die in a callback
+            if not self.context.ok():
+                return None
+            self.get_logger().error(f'{method.__name__}: internal error: {err!r}',
+                                    throttle_duration_sec=1.0)
+            return None
+    return wrapper
 
 
 def make_executor(kind: str, context=None):

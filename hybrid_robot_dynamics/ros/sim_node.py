@@ -56,7 +56,6 @@ command.
 
 from __future__ import annotations
 
-import functools
 import gc
 import math
 import sys
@@ -76,7 +75,7 @@ from std_msgs.msg import ColorRGBA, Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import interface as itf
-from ..errors import HybridRobotError
+from ..errors import HybridRobotError, shown
 from ..model import build_model
 from ..params import (
     MODEL_PARAMETER_NAMES,
@@ -116,33 +115,6 @@ _SIM_NAMES = tuple(p.name for p in SIM_PARAMETERS)
 
 def _stamp(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 200 else text[:197] + '...'
-
-def guarded(method):
-    """Wrap a callback: an exception never leaves it. During shutdown (the context already
-    invalid, e.g. a publish racing SIGINT) it is dropped silently, a SIGINT inside the
-    callback shuts the context down; anything else is logged (throttled) and the node stays
-    up."""
-    @functools.wraps(method)
-    def wrapper(self, *args):
-        try:
-            return method(self, *args)
-        except KeyboardInterrupt:
-            # SIGINT landed inside this callback: shut down as rclpy's handler does, the
-            # spin loop then ends and run() cleans up (no traceback from the executor)
-            rclpy.try_shutdown(context=self.context)
-            return None
-        except Exception as err:  # noqa: BLE001 - never die in a callback
-            if not self.context.ok():
-                return None
-            self.get_logger().error(f'{method.__name__}: internal error: {err!r}',
-                                    throttle_duration_sec=1.0)
-            return None
-    return wrapper
 
 
 class CommandError(HybridRobotError):
@@ -315,7 +287,7 @@ class SimNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
 
-    @guarded
+    @runtime.guarded
     def _on_command(self, msg: Float64MultiArray) -> None:
         self._received += 1
         try:
@@ -347,7 +319,7 @@ class SimNode(Node):
                                   throttle_duration_sec=LOG_THROTTLE_S)
         self._mark_diagnostics()
 
-    @guarded
+    @runtime.guarded
     def _on_lock_torque(self, msg: WrenchStamped) -> None:
         self._lock_received += 1
         tau = msg.wrench.torque.z
@@ -414,7 +386,7 @@ class SimNode(Node):
         if self._advance(1):
             self._publish_state(self._ticks * self._period_ns)
 
-    @guarded
+    @runtime.guarded
     def _on_idle_tick(self) -> None:
         """Lockstep before the first command: advance the clock, the plant held."""
         if self._running:
@@ -423,7 +395,7 @@ class SimNode(Node):
         self._publish_state(self._ticks * self._period_ns)  # first: the state of the instant
         self._publish_clock()
 
-    @guarded
+    @runtime.guarded
     def _on_real_time_tick(self) -> None:
         if self._diverged is not None:
             return
@@ -542,7 +514,7 @@ class SimNode(Node):
 
     # -- diagnostics --------------------------------------------------------------------------
 
-    @guarded
+    @runtime.guarded
     def _on_watchdog(self) -> None:
         now = time.monotonic()
         if self._lockstep and self._pending_step:
@@ -581,7 +553,7 @@ class SimNode(Node):
             return WARN, f'slower than real time (real-time factor {self._rtf:.3g})'
         return OK, f'running ({"lockstep" if self._lockstep else "real time"})'
 
-    @guarded
+    @runtime.guarded
     def _on_diagnostics_timer(self) -> None:
         gc.collect()
         now = time.monotonic()
@@ -611,7 +583,7 @@ class SimNode(Node):
             ('commands received', str(self._received)),
             ('commands refused', str(self._refused)),
             ('last refusal field', e.field if e else ''),
-            ('last refusal value', _short(e.value) if e else ''),
+            ('last refusal value', shown(e.value) if e else ''),
             ('last refusal reason', e.reason if e else ''),
             ('command age (s)', f'{age:.6g}'),
             ('stale input', str(self._stale).lower()),
@@ -656,7 +628,7 @@ class SimNode(Node):
                 if p.type_ != ros_type(sp):
                     return SetParametersResult(
                         successful=False, reason=f'{p.name}: expected {sp.type}, got '
-                        f'{describe_type(p)} (value: {_short(p.value)})')
+                        f'{describe_type(p)} (value: {shown(p.value)})')
                 value = list(p.value) if sp.type == 'double_array' else p.value
                 values[p.name] = coerce(p.name, value)
                 changed = True
