@@ -84,9 +84,9 @@ class _BoundedRepr(reprlib.Repr):
 _REPR = _BoundedRepr()
 
 
-def cut(text: str) -> str:
-    """``text`` up to :data:`MAX_QUOTED` characters (``...`` marks a cut)."""
-    return text if len(text) <= MAX_QUOTED else text[:MAX_QUOTED - 3] + '...'
+def cut(text: str, limit: int = MAX_QUOTED) -> str:
+    """``text`` up to ``limit`` characters (``...`` marks a cut)."""
+    return text if len(text) <= limit else text[:limit - 3] + '...'
 
 
 def shown(value) -> str:
