@@ -441,3 +441,14 @@ def restore_defaults(link: Link, node_parameters: bool = False) -> None:
         [Parameter(n, value=v) for n, v in values.items()]), what='restoring defaults')
     assert res.result.successful, res.result.reason
     link.model = MODEL
+
+
+def wait_node(side, name, proc):
+    """Wait until the node ``name`` of the process ``proc`` is in the graph ``side`` sees;
+    fail at once, with its output, if the process has exited."""
+    def up():
+        if not proc.alive():
+            out, err = proc.output()
+            pytest.fail(f'{proc.name} exited early ({proc.proc.returncode})\n{out}\n{err}')
+        return name in side.node.get_node_names()
+    wait_until(up, START_TIMEOUT_S, f'node {name} in the graph', poll=0.02)

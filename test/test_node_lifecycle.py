@@ -22,19 +22,10 @@ def side():
         yield side
 
 
-def wait_node(side, name, proc):
-    def up():
-        if not proc.alive():
-            out, err = proc.output()
-            pytest.fail(f'{proc.name} exited early ({proc.proc.returncode})\n{out}\n{err}')
-        return name in side.node.get_node_names()
-    rh.wait_until(up, rh.START_TIMEOUT_S, f'node {name} in the graph', poll=0.02)
-
-
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_idle_node_exits_cleanly(side, sig):
     proc = rh.Process('inverse_dynamics_node')
-    wait_node(side, 'inverse_dynamics', proc)
+    rh.wait_node(side, 'inverse_dynamics', proc)
     rh.assert_clean_exit(proc, proc.stop(sig))
 
 
@@ -167,5 +158,5 @@ def test_rclpy_parameters_are_accepted(side, tmp_path):
     path = write_params(tmp_path, '    use_sim_time: false\n'
                                   '    start_type_description_service: true\n')
     proc = rh.Process('inverse_dynamics_node', ros_args=('--params-file', str(path)))
-    wait_node(side, 'inverse_dynamics', proc)
+    rh.wait_node(side, 'inverse_dynamics', proc)
     rh.assert_clean_exit(proc, proc.stop())

@@ -52,15 +52,6 @@ def wait_diag(side, suffix, predicate, start, what, timeout=WAIT_S):
     return st, values(st)
 
 
-def wait_node(side, name, proc):
-    def up():
-        if not proc.alive():
-            out, err = proc.output()
-            pytest.fail(f'{proc.name} exited early ({proc.proc.returncode})\n{out}\n{err}')
-        return name in side.node.get_node_names()
-    rh.wait_until(up, rh.START_TIMEOUT_S, f'node {name} in the graph', poll=0.02)
-
-
 @pytest.fixture(scope='module')
 def side():
     with rh.RosSide('test_sim_dds_faults') as side:
@@ -80,7 +71,7 @@ def test_bad_commands_refused_last_good_held_and_divergence_reported(side):
     pub = side.node.create_publisher(Float64MultiArray, 'actuator_commands', 10)
     sim = rh.Process('hybrid_robot_sim')
     try:
-        wait_node(side, 'hybrid_robot_sim', sim)
+        rh.wait_node(side, 'hybrid_robot_sim', sim)
         rh.wait_until(lambda: pub.get_subscription_count() >= 1, WAIT_S, 'the sim to match')
         side.wait_count('joint_states', side.count('joint_states') + 5, WAIT_S,
                         'while the robot waits for its first command')
@@ -183,7 +174,7 @@ def test_controller_law_stale_reference_and_bad_inputs(side):
     meas_pub = side.node.create_publisher(JointState, 'joint_states', 10)
     rng = np.random.default_rng(7)
     try:
-        wait_node(side, 'actuator_controller', ctl)
+        rh.wait_node(side, 'actuator_controller', ctl)
         rh.wait_until(lambda: ref_pub.get_subscription_count() >= 1
                       and meas_pub.get_subscription_count() >= 1, WAIT_S, 'matches')
         rh.wait_until(lambda: any(p.node_name == 'actuator_controller' for p in
@@ -256,8 +247,8 @@ def test_parameters_validated_whole(side):
     sim = rh.Process('hybrid_robot_sim')
     ctl = rh.Process('actuator_controller')
     try:
-        wait_node(side, 'hybrid_robot_sim', sim)
-        wait_node(side, 'actuator_controller', ctl)
+        rh.wait_node(side, 'hybrid_robot_sim', sim)
+        rh.wait_node(side, 'actuator_controller', ctl)
         sc = AsyncParameterClient(side.node, 'hybrid_robot_sim')
         cc = AsyncParameterClient(side.node, 'actuator_controller')
         assert sc.wait_for_services(timeout_sec=WAIT_S)

@@ -47,18 +47,9 @@ RATE_HZ = 1000.0
 
 
 def installed(name: str) -> pathlib.Path:
-    """The installed executable ``name`` found through the ament index, as ``ros2 run``
-    does; exits with a one-line message if the package is not built or not sourced."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-    try:
-        prefix = pathlib.Path(get_package_prefix(PKG))
-    except PackageNotFoundError:
-        sys.exit(f'closed_loop_demo: package {PKG} is not on AMENT_PREFIX_PATH; run '
-                 '`make build` and `source scripts/env.sh` first')
-    exe = prefix / 'lib' / PKG / name
-    if not exe.is_file():
-        sys.exit(f'closed_loop_demo: {exe} not found; run `make build`')
-    return exe
+    """The installed executable ``name``, found as ``ros2 run`` finds it."""
+    from .runtime import installed_executable
+    return installed_executable(name, 'closed_loop_demo')
 
 
 def installed_params() -> pathlib.Path:

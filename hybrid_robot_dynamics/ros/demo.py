@@ -33,16 +33,9 @@ PKG = 'hybrid_robot_dynamics'
 
 def _installed(name: str) -> tuple[pathlib.Path, pathlib.Path]:
     """(executable, params file) found through the ament index, as ``ros2 run`` does."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-    try:
-        prefix = pathlib.Path(get_package_prefix(PKG))
-    except PackageNotFoundError:
-        sys.exit(f'demo: package {PKG} is not on AMENT_PREFIX_PATH; run `make build` and '
-                 '`source scripts/env.sh` first')
-    exe = prefix / 'lib' / PKG / name
-    if not exe.is_file():
-        sys.exit(f'demo: {exe} not found; run `make build`')
-    return exe, prefix / 'share' / PKG / 'config' / 'hybrid_robot.yaml'
+    from .runtime import installed_executable
+    exe = installed_executable(name, 'demo')
+    return exe, exe.parents[2] / 'share' / PKG / 'config' / 'hybrid_robot.yaml'
 
 
 def _wait(pred, timeout: float, what: str) -> None:

@@ -25,6 +25,7 @@ import functools
 import gc
 import signal
 import sys
+import pathlib
 import threading
 
 import rclpy
@@ -80,6 +81,25 @@ def guarded(method):
                                     throttle_duration_sec=1.0)
             return None
     return wrapper
+
+
+PACKAGE = 'hybrid_robot_dynamics'
+
+
+def installed_executable(name: str, tool: str) -> pathlib.Path:
+    """The installed executable ``name`` of this package found through the ament index, as
+    ``ros2 run`` finds it (``<prefix>/lib/<package>/<name>``); exits with one line naming
+    ``tool`` if the package is not built or its workspace not sourced."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    try:
+        prefix = pathlib.Path(get_package_prefix(PACKAGE))
+    except PackageNotFoundError:
+        sys.exit(f'{tool}: package {PACKAGE} is not on AMENT_PREFIX_PATH; run `make build` '
+                 'and `source scripts/env.sh` first')
+    exe = prefix / 'lib' / PACKAGE / name
+    if not exe.is_file():
+        sys.exit(f'{tool}: {exe} not found; run `make build`')
+    return exe
 
 
 def make_executor(kind: str, context=None):
