@@ -66,7 +66,7 @@ from ..errors import HybridRobotError, shown
 from ..params import CONTROLLER_PARAMETERS, coerce
 from ..sim.controller import actuator_command, controller_gains, stale_command
 from . import runtime
-from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
+from .parameters import checked_value, declare_table, integers_to_doubles
 from .qos import profile
 
 NODE_NAME = 'actuator_controller'
@@ -415,12 +415,7 @@ class ActuatorController(Node):
                 sp = self._specs.get(p.name)
                 if sp is None:
                     continue
-                if p.type_ != ros_type(sp):
-                    return SetParametersResult(
-                        successful=False, reason=f'{p.name}: expected {sp.type}, got '
-                        f'{describe_type(p)} (value: {shown(p.value)})')
-                value = list(p.value) if sp.type == 'double_array' else p.value
-                values[p.name] = coerce(p.name, value, CONTROLLER_PARAMETERS)
+                values[p.name] = checked_value(sp, p, CONTROLLER_PARAMETERS)
             gains = controller_gains(values)
         except HybridRobotError as err:
             return SetParametersResult(successful=False, reason=str(err))

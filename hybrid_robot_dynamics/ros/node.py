@@ -84,8 +84,8 @@ from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
 from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
 from . import runtime
-from .parameters import (declare_table, describe_type, integers_to_doubles,
-                         refuse_unknown_overrides, ros_type)
+from .parameters import (checked_value, declare_table, integers_to_doubles,
+                         refuse_unknown_overrides)
 from .qos import endpoint
 
 NODE_NAME = 'inverse_dynamics'
@@ -495,15 +495,11 @@ class InverseDynamicsNode(Node):
                 spec = self._specs.get(p.name)
                 if spec is None:
                     continue
-                if p.type_ != ros_type(spec):
-                    return SetParametersResult(
-                        successful=False, reason=f'{p.name}: expected {spec.type}, got '
-                        f'{describe_type(p)} (value: {p.value!r})')
-                value = list(p.value) if spec.type == 'double_array' else p.value
+                value = checked_value(spec, p)
                 if p.name in MODEL_PARAMETER_NAMES:
                     model_over[p.name] = value
                 else:
-                    node_values[p.name] = coerce(p.name, value)
+                    node_values[p.name] = value
             model = self._model.with_overrides(model_over) if model_over else None
         except HybridRobotError as err:
             return SetParametersResult(successful=False, reason=str(err))

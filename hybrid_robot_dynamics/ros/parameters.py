@@ -23,7 +23,8 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.parameter import Parameter
 
 from ..errors import ParameterError
-from ..params import BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamSpec, unknown_reason
+from ..params import (BOOL, DOUBLE, DOUBLE_ARRAY, INTEGER, STRING, ParamSpec, coerce,
+                      unknown_reason)
 
 _ROS_TYPE = {
     DOUBLE: Parameter.Type.DOUBLE,
@@ -100,6 +101,18 @@ def _convert(spec: ParamSpec, p: Parameter) -> Parameter | None:
 def describe_type(p: Parameter) -> str:
     """'a string', 'an integer', ... for messages."""
     return _TYPE_WORD.get(p.type_, str(p.type_))
+
+
+def checked_value(spec: ParamSpec, p: Parameter, table=None) -> Any:
+    """The value of the rclpy parameter ``p`` checked against its declaration: the ROS type
+    first (after :func:`integers_to_doubles`), then :func:`..params.coerce` (against
+    ``table`` if given). Raises :class:`..errors.ParameterError` naming the parameter and the
+    value (quoted at a bounded length)."""
+    if p.type_ != ros_type(spec):
+        raise ParameterError(p.name, p.value,
+                             f'expected {spec.type}, got {describe_type(p)}')
+    value = list(p.value) if spec.type == DOUBLE_ARRAY else p.value
+    return coerce(p.name, value, table)
 
 
 def declare_table(node, table: Iterable[ParamSpec]) -> dict[str, Any]:

@@ -85,7 +85,7 @@ from ..params import (
     spec,
 )
 from . import runtime
-from .parameters import declare_table, describe_type, integers_to_doubles, ros_type
+from .parameters import checked_value, declare_table, integers_to_doubles
 from .qos import profile
 
 NODE_NAME = 'hybrid_robot_sim'
@@ -625,12 +625,7 @@ class SimNode(Node):
                 sp = self._specs.get(p.name)
                 if sp is None:
                     continue
-                if p.type_ != ros_type(sp):
-                    return SetParametersResult(
-                        successful=False, reason=f'{p.name}: expected {sp.type}, got '
-                        f'{describe_type(p)} (value: {shown(p.value)})')
-                value = list(p.value) if sp.type == 'double_array' else p.value
-                values[p.name] = coerce(p.name, value)
+                values[p.name] = checked_value(sp, p)
                 changed = True
             if not changed:
                 return SetParametersResult(successful=True)
