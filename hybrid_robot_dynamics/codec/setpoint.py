@@ -187,14 +187,16 @@ def _err_finite(g, i, lo, up, h):
     return None
 
 
-def _bad_lower_norm(S, g, h):
-    return abs(_norm4(S, g[QL]) - 1.0) > QUATERNION_NORM_TOL
+def _norm_check(k: int) -> tuple:
+    """The unit-quaternion check of group ``k`` (QL or QU): (bad, error) as in the table."""
+    def bad(S, g, h):
+        return abs(_norm4(S, g[k]) - 1.0) > QUATERNION_NORM_TOL
 
-
-def _err_lower_norm(g, i, lo, up, h):
-    n = _norm4(_Floats, g[QL])
-    return StateError(_path(i, lo, up, QL), list(g[QL]), f'not a unit quaternion (norm '
-                      f'{n:.9g}, tolerance {QUATERNION_NORM_TOL:g})', sample=i)
+    def err(g, i, lo, up, h):
+        n = _norm4(_Floats, g[k])
+        return StateError(_path(i, lo, up, k), list(g[k]), f'not a unit quaternion (norm '
+                          f'{n:.9g}, tolerance {QUATERNION_NORM_TOL:g})', sample=i)
+    return bad, err
 
 
 def _bad_lower_rotation(S, g, h):
@@ -205,16 +207,6 @@ def _bad_lower_rotation(S, g, h):
 def _err_lower_rotation(g, i, lo, up, h):
     return StateError(_path(i, lo, up, QL), list(g[QL]), 'the lower platform only '
                       'translates: its rotation must be the identity (0, 0, 0, 1)', sample=i)
-
-
-def _bad_upper_norm(S, g, h):
-    return abs(_norm4(S, g[QU]) - 1.0) > QUATERNION_NORM_TOL
-
-
-def _err_upper_norm(g, i, lo, up, h):
-    n = _norm4(_Floats, g[QU])
-    return StateError(_path(i, lo, up, QU), list(g[QU]), f'not a unit quaternion (norm '
-                      f'{n:.9g}, tolerance {QUATERNION_NORM_TOL:g})', sample=i)
 
 
 def _bad_upper_translation(S, g, h):
@@ -257,8 +249,8 @@ def _err_zero(k, what):
     return err
 
 
-_BASE_CHECKS = ((_bad_finite, _err_finite), (_bad_lower_norm, _err_lower_norm),
-                (_bad_lower_rotation, _err_lower_rotation), (_bad_upper_norm, _err_upper_norm),
+_BASE_CHECKS = ((_bad_finite, _err_finite), _norm_check(QL),
+                (_bad_lower_rotation, _err_lower_rotation), _norm_check(QU),
                 (_bad_upper_translation, _err_upper_translation))
 _VEL_CHECKS = ((lambda S, g, h: _bad_same(g[VH], g[VG]), _err_same(VH, VG, 'linear velocity')),
                (lambda S, g, h: _bad_zero(g[WL]), _err_zero(WL, 'angular velocity')))

@@ -54,7 +54,7 @@ import sys
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -66,6 +66,7 @@ from ..errors import HybridRobotError, shown
 from ..params import CONTROLLER_PARAMETERS, coerce
 from ..sim.controller import actuator_command, controller_gains, stale_command
 from . import runtime
+from .diagnostics import diagnostic_array
 from .parameters import checked_value, declare_table, integers_to_doubles
 from .qos import profile
 
@@ -200,18 +201,24 @@ class ActuatorController(Node):
 
     # -- inputs -------------------------------------------------------------------------------
 
+    def _read(self, msg: JointState, topic: str, effort: bool, refused: str):
+        """(lambda, v, f) of an input message, or None after refusing it (counted under
+        ``refused``, diagnosed)."""
+        try:
+            return actuator_values(msg, topic, effort=effort)
+        except HybridRobotError as err:
+            self._refuse(err, refused)
+        except Exception as err:  # noqa: BLE001 - never die in a callback
+            self._refuse(InputError(topic, None, f'internal error: {err!r}'), refused)
+        return None
+
     @runtime.guarded
     def _on_reference(self, msg: JointState) -> None:
         self._counts['references received'] += 1
-        try:
-            lam, v, f = actuator_values(msg, itf.ACTUATOR_STATES.name, effort=True)
-        except HybridRobotError as err:
-            self._refuse(err, 'references refused')
+        got = self._read(msg, itf.ACTUATOR_STATES.name, True, 'references refused')
+        if got is None:
             return
-        except Exception as err:  # noqa: BLE001 - never die in a callback
-            self._refuse(InputError(itf.ACTUATOR_STATES.name, None, f'internal error: {err!r}'),
-                         'references refused')
-            return
+        lam, v, f = got
         self._ref = (lam, v, f, _ns(msg.header.stamp))
         self._ref_mono = time.monotonic()
         if self._stale_ref or self._last_refused:
@@ -223,15 +230,10 @@ class ActuatorController(Node):
     @runtime.guarded
     def _on_measurement(self, msg: JointState) -> None:
         self._counts['measurements received'] += 1
-        try:
-            lam, v, _ = actuator_values(msg, itf.JOINT_STATES.name, effort=False)
-        except HybridRobotError as err:
-            self._refuse(err, 'measurements refused')
+        got = self._read(msg, itf.JOINT_STATES.name, False, 'measurements refused')
+        if got is None:
             return
-        except Exception as err:  # noqa: BLE001 - never die in a callback
-            self._refuse(InputError(itf.JOINT_STATES.name, None, f'internal error: {err!r}'),
-                         'measurements refused')
-            return
+        lam, v, _ = got
         self._meas = (lam, v, _ns(msg.header.stamp))
         self._meas_mono = time.monotonic()
         if self._stale_meas or self._last_refused:
@@ -396,12 +398,9 @@ class ActuatorController(Node):
             ('last refusal value', shown(e.value) if e else ''),
             ('last refusal reason', e.reason if e else ''),
         ]
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: actuator controller',
-                                  message=message, hardware_id='hybrid_robot',
-                                  values=[KeyValue(key=k, value=v) for k, v in values])
-        arr = DiagnosticArray(status=[status])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._pub_diag.publish(arr)
+        self._pub_diag.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), f'{self.get_name()}: actuator controller',
+            level, message, 'hybrid_robot', values))
         self._diag_dirty = False
         self._last_diag_mono = time.monotonic()
 

@@ -69,7 +69,7 @@ import time
 from typing import NamedTuple
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -84,6 +84,7 @@ from ..limits import check_limits, check_limits_one, clamp_forces, has_limits
 from ..model import build_model
 from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, NODE_PARAMETERS, coerce
 from . import runtime
+from .diagnostics import diagnostic_array
 from .parameters import (checked_value, declare_table, integers_to_doubles,
                          refuse_unknown_overrides)
 from .qos import endpoint
@@ -470,12 +471,9 @@ class InverseDynamicsNode(Node):
             ('live input period (s)', f'{self._period_s if self._period_s else math.nan:.6g}'),
             ('inertia.reference', self._model.parameters['inertia.reference']),
         ]
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: inverse dynamics',
-                                  message=message, hardware_id='hybrid_robot',
-                                  values=[KeyValue(key=k, value=v) for k, v in values])
-        arr = DiagnosticArray(status=[status])
-        arr.header.stamp = now.to_msg()
-        self._pub_diag.publish(arr)
+        self._pub_diag.publish(diagnostic_array(
+            now.to_msg(), f'{self.get_name()}: inverse dynamics',
+            level, message, 'hybrid_robot', values))
         self._published_level = level
         self._diag_dirty = False
         self._last_diag_mono = time.monotonic()

@@ -64,7 +64,7 @@ import time
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, Pose, PoseArray, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -85,6 +85,7 @@ from ..params import (
     spec,
 )
 from . import runtime
+from .diagnostics import diagnostic_array
 from .parameters import checked_value, declare_table, integers_to_doubles
 from .qos import profile
 
@@ -603,12 +604,9 @@ class SimNode(Node):
             ('sim.translation_lock', str(self._values['sim.translation_lock']).lower()),
             ('sim.payload_mass', f'{self._values["sim.payload_mass"]:g}'),
         ]
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: simulated robot',
-                                  message=message, hardware_id='hybrid_robot_sim',
-                                  values=[KeyValue(key=k, value=v) for k, v in values])
-        arr = DiagnosticArray(status=[status])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._pub_diag.publish(arr)
+        self._pub_diag.publish(diagnostic_array(
+            self.get_clock().now().to_msg(), f'{self.get_name()}: simulated robot',
+            level, message, 'hybrid_robot_sim', values))
         self._published_level = level
         self._diag_dirty = False
         self._last_diag_mono = time.monotonic()
