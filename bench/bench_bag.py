@@ -34,6 +34,7 @@ from hybrid_robot_dynamics.bag.writer import (MESSAGE_OPCODE, BagWriter,  # noqa
                                               message_block_dtype)
 from hybrid_robot_dynamics.codec import setpoint  # noqa: E402
 from hybrid_robot_dynamics.model import default_model  # noqa: E402
+from hybrid_robot_dynamics.ros.isolation import isolate  # noqa: E402
 from hybrid_robot_dynamics.trajectories import scenario_state  # noqa: E402
 
 RATE_HZ = 1000
@@ -164,9 +165,7 @@ def publish_only(seconds: float) -> None:
 
 
 def record_bench(work: Path, seconds: float) -> dict:
-    env = dict(os.environ)
-    env.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 50))
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = isolate(dict(os.environ))
     bag = work / 'record_bench'
     rec = subprocess.Popen([sys.executable, '-m', 'hybrid_robot_dynamics', 'record', '-o',
                             str(bag), '/bench_a', '/bench_b', '/bench_c'], env=env, cwd=ROOT,

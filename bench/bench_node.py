@@ -165,10 +165,11 @@ def main() -> int:
         return publisher_main(opts)
 
     env = ros_env()
-    env.setdefault('ROS_DOMAIN_ID', str(101 + os.getpid() % 100))
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.update(env)  # this process's rclpy uses the same domain
     sys.path.insert(0, str(ROOT))
+    from hybrid_robot_dynamics.ros.isolation import isolate
+
+    isolate(env)
+    os.environ.update(env)  # this process's rclpy uses the same domain
 
     import tempfile
 

@@ -3,7 +3,8 @@ installed executables the way ``ros2 run`` finds them (ament index ->
 ``<prefix>/lib/hybrid_robot_dynamics/<exe>``), and an rclpy side in the test process (its own
 context, an executor thread, collecting subscriptions, bounded waits).
 
-Every test run gets its own ROS_DOMAIN_ID (derived from the pid, 1..100) and
+Every test run gets a ROS_DOMAIN_ID no other run on this machine holds
+(:func:`hybrid_robot_dynamics.ros.isolation.private_domain_id`) and
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, set here before any rclpy context exists.
 """
 
@@ -30,16 +31,14 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 from hybrid_robot_dynamics import default_model, inverse_dynamics_one, scenario_state
+from hybrid_robot_dynamics.ros.isolation import isolate
 import msg_helpers as conv
 
 PKG = 'hybrid_robot_dynamics'
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 INSTALL = ROOT / 'install'
 
-DOMAIN_ID = 1 + (os.getpid() * 7919) % 100
-os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.pop('ROS_LOCALHOST_ONLY', None)
+DOMAIN_ID = int(isolate()['ROS_DOMAIN_ID'])
 
 START_TIMEOUT_S = 20.0
 """Bound for a node to appear (a Python start with the ROS wheels takes ~0.5-1 s; CI is slow)."""

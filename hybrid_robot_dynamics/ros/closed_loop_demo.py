@@ -42,6 +42,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .isolation import isolate
+
 PKG = 'hybrid_robot_dynamics'
 RATE_HZ = 1000.0
 
@@ -335,13 +337,7 @@ def run_pass(listener: Listener, commands, env: dict[str, str], *, duration: flo
 def isolated_env() -> dict[str, str]:
     """This environment, with a ROS_DOMAIN_ID of its own unless one is set (keeps clear of
     other runs on the machine), applied to this process too."""
-    env = dict(os.environ)
-    if 'ROS_DOMAIN_ID' not in env:
-        env['ROS_DOMAIN_ID'] = str(101 + (os.getpid() * 7919) % 120)  # tests use 1..100
-        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')
-                       if k in env})
-    return env
+    return dict(isolate(keep_user_domain=True))
 
 
 def executables() -> dict[str, pathlib.Path]:

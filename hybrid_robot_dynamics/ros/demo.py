@@ -28,6 +28,8 @@ import time
 
 import numpy as np
 
+from .isolation import isolate
+
 PKG = 'hybrid_robot_dynamics'
 
 
@@ -55,12 +57,7 @@ def main(argv=None) -> int:
                         help='bound on the whole run, s (default 60)')
     opts = parser.parse_args(argv)
 
-    env = dict(os.environ)
-    if 'ROS_DOMAIN_ID' not in env:  # keep clear of other runs on this machine
-        env['ROS_DOMAIN_ID'] = str(1 + (os.getpid() * 7919) % 100)
-        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')
-                       if k in env})
+    env = dict(isolate(keep_user_domain=True))  # this process too; clear of other runs
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
