@@ -444,14 +444,15 @@ def load_params_file(path: str, node_name: str = 'inverse_dynamics') -> dict[str
     """Read a ROS 2 params file and return the validated model parameters (defaults updated
     with the file's values). Node parameters in the file are checked but not returned.
 
-    The file is read through :mod:`.safe_yaml` (bounded size, no aliases or anchors). Raises
+    The file is read through :mod:`.safe_yaml` (a regular file of bounded size, no aliases or
+    anchors, scalars typed as ROS 2's params parser types them). Raises
     :class:`ParameterError` naming the file and the parameter for anything bad; an unknown
     name gets the closest declared one.
     """
     from . import safe_yaml  # local import: only file loading needs YAML
 
     try:
-        doc = safe_yaml.load_file(path)
+        doc = safe_yaml.load_file(path, scalars='ros')
     except safe_yaml.YamlError as err:
         raise ParameterError(str(path), None, _without_source(str(err), str(path))) from None
     flat = flatten_params_yaml(doc, str(path), node_name)
@@ -468,10 +469,11 @@ def load_params_file(path: str, node_name: str = 'inverse_dynamics') -> dict[str
 
 def parse_override(text: str) -> tuple[str, Any]:
     """Parse one ``NAME:=VALUE`` override as ``--ros-args -p`` does (YAML value syntax, read
-    through :mod:`.safe_yaml`: no aliases or anchors).
+    through :mod:`.safe_yaml`: no aliases or anchors; scalars typed as ROS 2's params parser
+    types them, see ``safe_yaml``'s ``'ros'`` scalars).
 
-    ``-p inertia.cylinder_mass:=2`` gives 2 (later coerced to 2.0), ``-p gravity:=[0, 0,
-    -1.62]`` a list, ``-p inertia.reference:=com`` a string.
+    ``-p inertia.cylinder_mass:=2`` gives 2 (later coerced to 2.0), ``-p sim.timestep:=1e-4``
+    1e-4, ``-p gravity:=[0, 0, -1.62]`` a list, ``-p inertia.reference:=com`` a string.
     """
     from . import safe_yaml
 
@@ -480,7 +482,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ParameterError(text, text, 'expected NAME:=VALUE')
     name = name.strip()
     try:
-        value = safe_yaml.loads(raw, source=name) if raw.strip() else ''
+        value = safe_yaml.loads(raw, source=name, scalars='ros') if raw.strip() else ''
     except safe_yaml.YamlError as err:
         raise ParameterError(name, raw, 'cannot parse value: '
                              + _without_source(str(err), name)) from None

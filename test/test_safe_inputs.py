@@ -3,6 +3,7 @@ paths (outputs). Each test is a failure someone could provoke from a file or the
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -207,3 +208,119 @@ def test_outputs_distinct(tmp_path):
     outputs.check_outputs([tmp_path / 'a', tmp_path / 'b', None], [tmp_path / 'in'])
     with pytest.raises(outputs.OutputError, match='twice'):
         outputs.check_outputs([tmp_path / 'a', tmp_path / 'x' / '..' / 'a'], [])
+
+
+# -- YAML values as ROS 2 reads them (rcl's params parser: bool words, then an int64 as
+# strtol reads it, then a double as strtod reads it, else a string) ---------------------------
+
+BIG = '1' * 5000
+"""An integer of 5,000 digits: more than Python converts (4,300) and than a double holds."""
+
+
+@pytest.mark.parametrize('text, expected', [
+    ('1e1', 10.0), ('1.0e9', 1.0e9), ('1e-6', 1e-6), ('1E+3', 1000.0), ('-2.5', -2.5),
+    ('1.', 1.0), ('.5', 0.5), ('+1', 1), ('-0', 0), ('2', 2), ('0x10', 16), ('-0x10', -16),
+    ('010', 8), ('08', 8.0), ('0x1p3', 8.0),
+    ('9223372036854775807', 9223372036854775807),
+    ('-9223372036854775808', -9223372036854775808),
+    ('9223372036854775808', 9223372036854775808.0),      # past int64: strtod's double
+    ('1' * 300, float('1' * 300)),
+    (BIG, BIG), ('1e999', '1e999'), ('1e-999', '1e-999'),  # out of range: a string, as rcl
+    ('1_0', '1_0'), ('1:30', '1:30'), ('0o10', '0o10'), ('0b1', '0b1'), ('0x', '0x'),
+    ('2001-12-14', '2001-12-14'), ('.', '.'), ('1e', '1e'),
+    ('y', True), ('Yes', True), ('ON', True), ('true', True), ('n', False), ('off', False),
+    ('FALSE', False), ('tRUE', 'tRUE'), ('null', 'null'), ('~', '~'),
+    ("'1e1'", '1e1'), ('"true"', 'true'), ('[1e1, 2, y]', [10.0, 2, True]),
+    ('{a: 1e1}', {'a': 10.0}),
+])
+def test_ros_scalars_are_read_as_ros2_reads_them(text, expected):
+    from hybrid_robot_dynamics import params
+    name, value = params.parse_override('x:=' + text)
+    assert name == 'x'
+    assert value == expected and type(value) is type(expected), (value, expected)
+
+
+@pytest.mark.parametrize('text, check', [
+    ('.nan', math.isnan), ('nan', math.isnan), ('NaN', math.isnan), ('nan(1)', math.isnan),
+    ('.inf', lambda x: x == math.inf), ('-.Inf', lambda x: x == -math.inf),
+    ('Infinity', lambda x: x == math.inf), ('-inf', lambda x: x == -math.inf)])
+def test_ros_special_floats(text, check):
+    from hybrid_robot_dynamics import params
+    value = params.parse_override('x:=' + text)[1]
+    assert isinstance(value, float) and check(value), value
+
+
+def test_ros_keys_stay_names():
+    doc = safe_yaml.loads('on: 1\ny: 2\n1e1: 3\n', 'k.yaml', scalars='ros')
+    assert doc == {'on': 1, 'y': 2, '1e1': 3}
+
+
+def test_a_huge_integer_is_one_yaml_error_everywhere(tmp_path):
+    for scalars in ('ros', 'yaml'):
+        value = safe_yaml.loads(f'a: {BIG}\n', 'big.yaml', scalars=scalars)['a'] \
+            if scalars == 'ros' else None
+        if scalars == 'ros':
+            assert value == BIG      # strtod overflows: a string, as rcl reads it
+        else:
+            with pytest.raises(safe_yaml.YamlError, match='5000 digits'):
+                safe_yaml.loads(f'a: {BIG}\n', 'big.yaml', scalars=scalars)
+    with pytest.raises(safe_yaml.YamlError, match='digits'):
+        safe_yaml.loads(f'a: 0x{"f" * 5000}\n', 'big.yaml')
+
+
+def test_the_pure_python_scanner_is_not_used(monkeypatch):
+    """A 1 MB document of 60,000 keys cost 4 s of CPU (40 s on a slower machine) in PyYAML's
+    pure-Python scanner; libyaml's parser reads it in a fraction of that. The scanner must
+    not be reached at all (every document, params and metadata alike)."""
+    import yaml
+    if not getattr(yaml, '__with_libyaml__', False):
+        pytest.skip('PyYAML was built without libyaml: the pure-Python parser is all there is')
+
+    def refuse(*args, **kwargs):
+        raise AssertionError('the pure-Python YAML scanner was used')
+
+    monkeypatch.setattr(yaml.scanner.Scanner, 'fetch_more_tokens', refuse)
+    text = ''.join(f'k{i}: {i}\n' for i in range(60_000))
+    for scalars in ('ros', 'yaml'):
+        doc = safe_yaml.loads(text, 'keys.yaml', scalars=scalars)
+        assert len(doc) == 60_000 and doc['k59999'] == 59_999
+
+
+@pytest.mark.parametrize('text, what', [
+    ('a: &x 1\nb: 2\n', 'anchor'), ('[' * 2000 + ']' * 2000, 'not valid YAML'),
+    ('a: !!python/name:os.system 1', 'constructor'),
+    ('a: 1\n---\nb: 2\n', 'document')])
+def test_yaml_refusals_under_libyaml(text, what):
+    for scalars in ('ros', 'yaml'):
+        with pytest.raises(safe_yaml.YamlError, match=what):
+            safe_yaml.loads(text, 'x.yaml', scalars=scalars)
+
+
+# -- input files: regular files only, read with a bound ----------------------------------------
+
+def test_inputs_refuse_what_is_not_a_regular_file(tmp_path):
+    from hybrid_robot_dynamics import inputs
+    fifo = tmp_path / 'fifo'
+    os.mkfifo(fifo)
+    link = tmp_path / 'link'
+    link.symlink_to(fifo)
+    for path, what in ((fifo, 'FIFO'), (link, 'FIFO'), ('/dev/zero', 'character device'),
+                       (tmp_path, 'directory'), ('/proc/self/status', '/proc'),
+                       (tmp_path / 'missing', 'No such file')):
+        with pytest.raises(inputs.InputError, match=what) as err:
+            inputs.read_input(path, 1000)
+        assert str(err.value).startswith(os.fspath(path) + ': ')
+
+
+def test_inputs_are_read_with_a_byte_bound(tmp_path):
+    from hybrid_robot_dynamics import inputs
+    p = tmp_path / 'f'
+    p.write_bytes(b'x' * 1000)
+    assert inputs.read_input(p, 1000) == b'x' * 1000
+    with pytest.raises(inputs.InputError, match='more than the 999'):
+        inputs.read_input(p, 999)
+    # a file that grows after the open is cut at the bound, too
+    with inputs.open_input(p, 1500) as fh:
+        p.write_bytes(b'y' * 5000)
+        with pytest.raises(inputs.InputError, match='more than the 1500'):
+            fh.read()
