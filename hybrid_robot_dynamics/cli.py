@@ -46,6 +46,26 @@ def load_model(params_file: str | None, overrides: Sequence[str]):
     return build_model(over, base=base)
 
 
+def whole_periods_text(duration: float, period: float, unit: str, detail: str = '') -> str:
+    """'' when ``duration`` is a whole number (>= 1) of ``period`` (to 1e-9 of it), else the
+    reason, naming the nearest durations that are: a run never silently covers another span
+    than the one asked for, nor nothing at all. ``unit`` names one period (``'control
+    period'``), ``detail`` follows its length (``' at --rate 2 Hz'``)."""
+    import math
+
+    k = duration / period
+    n = round(k)
+    if n >= 1 and abs(n * period - duration) <= 1e-9 * duration:
+        return ''
+    lo = math.floor(k)
+    if lo < 1:
+        return (f'--duration {duration:g} s is shorter than one {unit} ({period:g} s{detail}): '
+                f'nothing would be computed; use a multiple of {period:g} s')
+    choice = ' or '.join(f'{x * period:.12g}' for x in (lo, lo + 1))
+    return (f'--duration {duration:g} s is not a whole number of {unit}s ({period:g} s'
+            f'{detail}); use {choice} s')
+
+
 SIMULATE_MAX_SAMPLES = 1_000_000
 """The most samples ``simulate`` computes (round(duration / dt) + 1): 10,000 s at the default
 dt. The CSV is written in blocks, so memory stays bounded below it; beyond it, the run is
@@ -63,6 +83,12 @@ def _simulate(args) -> int:
         n = sample_count(args.dt, args.duration)
     except ValueError as err:
         raise CliError(f'simulate: {err}') from err
+    if not args.duration > 0.0:
+        raise CliError(f'simulate: --duration {args.duration:g} s: must be > 0 (a run of 0 s '
+                       'computes nothing)')
+    whole = whole_periods_text(args.duration, args.dt, 'step', ' of --dt')
+    if whole:
+        raise CliError(f'simulate: {whole}')
     if n > SIMULATE_MAX_SAMPLES:
         raise CliError(f'simulate: --duration {args.duration:g} s at --dt {args.dt:g} s is '
                        f'{n} samples, more than the {SIMULATE_MAX_SAMPLES} simulate computes '

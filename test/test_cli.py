@@ -282,3 +282,74 @@ def test_a_failing_write_leaves_no_temporary(tmp_path):
                           preexec_fn=limit)
     assert_one_line_error(proc, str(out), 'too large')
     assert _leftovers(tmp_path) == []
+
+
+# ------------------------------------------------------------------------------------------
+# values as ROS 2 reads them, huge integers, runs that compute nothing
+
+BIG = '1' * 5000
+
+
+def test_ros_style_numbers_in_p_and_params_files(tmp_path):
+    """`--ros-args -p x:=1e1` gives a double in ROS 2 (rcl reads scalars with strtod), so the
+    package's -p and params files read 6e0 as 6.0, not as the string '6e0'."""
+    ref = tmp_path / 'ref.csv'
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(ref), '-p',
+                   'inertia.upper_platform_mass:=6', '-p', 'inertia.lower_platform_mass:=5.5')
+    assert proc.returncode == 0, proc.stderr
+    out = tmp_path / 'e.csv'
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), '-p',
+                   'inertia.upper_platform_mass:=6e0', '-p', 'inertia.lower_platform_mass:=55e-1')
+    assert proc.returncode == 0, proc.stderr
+    assert np.array_equal(read_csv(str(out))[1], read_csv(str(ref))[1])
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    inertia:\n      upper_platform_mass: 6e0\n'
+                      '      lower_platform_mass: 0.55E1\n')
+    via_file = tmp_path / 'f.csv'
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(via_file), '--params',
+                   str(params))
+    assert proc.returncode == 0, proc.stderr
+    assert np.array_equal(read_csv(str(via_file))[1], read_csv(str(ref))[1])
+
+
+@pytest.mark.parametrize('where', ['-p', 'params', 'max_points'])
+def test_a_huge_integer_is_one_line(tmp_path, where):
+    out = tmp_path / 'never.csv'
+    if where == '-p':
+        proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), '-p',
+                       f'inertia.cylinder_mass:={BIG}')
+        assert_one_line_error(proc, 'inertia.cylinder_mass', 'expected a number')
+    else:
+        params = tmp_path / 'p.yaml'
+        key = 'inertia:\n      cylinder_mass' if where == 'params' else 'max_points'
+        params.write_text(f'/**:\n  ros__parameters:\n    {key}: {BIG}\n')
+        proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), '--params',
+                       str(params))
+        assert_one_line_error(proc, str(params), 'inertia.cylinder_mass' if where == 'params'
+                              else 'max_points')
+    assert not out.exists()
+
+
+def test_a_huge_integer_in_a_bags_metadata_is_one_line(tmp_path):
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    src = ROOT / 'test' / 'data' / 'general_100hz'
+    (bag / 'general_100hz_0.mcap').write_bytes((src / 'general_100hz_0.mcap').read_bytes())
+    meta = (src / 'metadata.yaml').read_text().replace('message_count: 1505',
+                                                       f'message_count: {BIG}', 1)
+    (bag / 'metadata.yaml').write_text(meta)
+    assert_one_line_error(run_cli('info', str(bag)), 'metadata.yaml', '5000 digits')
+
+
+@pytest.mark.parametrize('args, needles', [
+    (['--dt', '0.01', '--duration', '0.016'], ['--duration 0.016', 'whole number', '0.01']),
+    (['--dt', '0.01', '--duration', '0.004'], ['--duration 0.004', 'nothing would be']),
+    (['--dt', '5'], ['--duration 3', 'shorter than one step', '5 s of --dt']),
+    (['--duration', '0'], ['--duration', '> 0']),
+    (['--duration', '-1'], ['duration']),
+])
+def test_simulate_refuses_a_duration_that_is_not_whole_steps(tmp_path, args, needles):
+    out = tmp_path / 'never.csv'
+    proc = run_cli('simulate', '--scenario', 'general', '--csv', str(out), *args)
+    assert_one_line_error(proc, *needles)
+    assert not out.exists()
