@@ -18,8 +18,9 @@ true motion the references describe) and time series for a plot.
 from __future__ import annotations
 
 import csv
+import io
 import math
-import os
+import re
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -270,29 +271,36 @@ MAX_FORCES_BYTES = 256 * 1024 * 1024
 about 100 MB)."""
 MAX_FORCES_ROWS = 2_000_000
 MAX_FIELD_CHARS = 64
+MAX_LINE_CHARS = 65_536
+"""A forces CSV line (the header included) longer than this is refused once this much of it
+is read: the exchange CSV's lines are about 600 characters."""
+_NUMBER = re.compile(r'[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?')
+_NON_FINITE = re.compile(r'[+-]?(?:inf|infinity|nan)', re.IGNORECASE)
 
 
 def read_forces_csv(path: str) -> ForceTable:
     """Read forces from a CSV with a ``t`` column (s) and ``f_A`` .. ``f_F`` (N); other columns
     are ignored except ``tau_lock`` (N m), which is used when present.
 
-    The file is hostile input: bounded size, rows and field length; every value must parse
-    as a finite number; ``t`` must be strictly increasing. Raises :class:`LoopError` naming
-    the file, the line, the column and the value.
+    The file is hostile input: a regular file only (:func:`..inputs.open_input`), bounded
+    size, rows, line and field length; UTF-8 (a leading byte-order mark is skipped); every
+    value a plain decimal number (``1.5``, ``-2e-3``; not ``1_0``, not other scripts'
+    digits), finite; ``t`` strictly increasing. Raises :class:`LoopError` naming the file,
+    the line, the column and the value.
     """
+    from ..inputs import InputError, open_input
+
     name = str(path)
-    try:
-        size = os.stat(path).st_size
-    except OSError as err:
-        raise LoopError(name, None, f'cannot read forces file: {err.strerror}') from err
-    if size > MAX_FORCES_BYTES:
-        raise LoopError(name, size, f'forces file larger than {MAX_FORCES_BYTES} bytes')
     want = ['t'] + [f'f_{leg}' for leg in LEG_NAMES]
     try:
-        with open(path, encoding='utf-8', newline='') as fh:
+        with open_input(path, MAX_FORCES_BYTES) as raw:
+            fh = io.TextIOWrapper(raw, encoding='utf-8-sig', newline='')
             rows, taus, lines, has_tau = _parse_forces(fh, name, want)
+    except InputError as err:
+        raise LoopError(name, None, err.strerror) from None
     except OSError as err:
-        raise LoopError(name, None, f'cannot read forces file: {err.strerror}') from err
+        raise LoopError(name, None, f'cannot read forces file: {err.strerror or err}') \
+            from None
     if len(rows) < 1:
         raise LoopError(name, None, 'no data rows')
     data = np.frombuffer(rows, dtype=float).reshape(-1, 7).copy()
@@ -301,13 +309,27 @@ def read_forces_csv(path: str) -> ForceTable:
     if bad.size:
         i = int(bad[0])
         raise LoopError(f'{name}: line {lines[i + 1]}: t', float(t[i + 1]),
-                        f'not after the previous row\'s t = {t[i]!r}')
+                        f'not after the previous row\'s t = {float(t[i])!r}')
     tau = np.frombuffer(taus, dtype=float).copy() if has_tau else np.zeros(len(t))
     return ForceTable(t=t, force=data[:, 1:], lock_torque=tau)
 
 
+def _bounded_lines(fh, name: str):
+    """The lines of ``fh``, each refused once longer than :data:`MAX_LINE_CHARS`."""
+    line_no = 0
+    while True:
+        line = fh.readline(MAX_LINE_CHARS + 3)
+        if not line:
+            return
+        line_no += 1
+        if len(line.rstrip('\r\n')) > MAX_LINE_CHARS:
+            raise LoopError(f'{name}: line {line_no}', None,
+                            f'longer than {MAX_LINE_CHARS} characters (not a forces CSV)')
+        yield line
+
+
 def _parse_forces(fh, name: str, want: list[str]) -> tuple[array, array, array, bool]:
-    reader = csv.reader(fh)
+    reader = csv.reader(_bounded_lines(fh, name))
     try:
         header = next(reader)
     except StopIteration:
@@ -331,7 +353,8 @@ def _parse_forces(fh, name: str, want: list[str]) -> tuple[array, array, array, 
     lines = array('q')
     n_rows = 0
     try:
-        for line_no, row in enumerate(reader, start=2):
+        for row in reader:
+            line_no = reader.line_num
             if n_rows >= MAX_FORCES_ROWS:
                 raise LoopError(name, None, f'more than {MAX_FORCES_ROWS} rows')
             if not row or all(not c.strip() for c in row):
@@ -354,13 +377,15 @@ def _number(name: str, line_no: int, column: str, text: str) -> float:
     if len(s) > MAX_FIELD_CHARS:
         raise LoopError(f'{name}: line {line_no}: {column}', s[:200],
                         f'longer than {MAX_FIELD_CHARS} characters')
-    try:
-        x = float(s)
-    except ValueError:
-        raise LoopError(f'{name}: line {line_no}: {column}', s[:200], 'not a number') \
-            from None
+    if _NON_FINITE.fullmatch(s):
+        raise LoopError(f'{name}: line {line_no}: {column}', s,
+                        'must be finite (NaN or inf refused)')
+    if not _NUMBER.fullmatch(s):
+        raise LoopError(f'{name}: line {line_no}: {column}', s,
+                        'not a number (a plain decimal number, e.g. -1.5e-3)')
+    x = float(s)
     if not math.isfinite(x):
-        raise LoopError(f'{name}: line {line_no}: {column}', s[:200],
+        raise LoopError(f'{name}: line {line_no}: {column}', s,
                         'must be finite (NaN or inf refused)')
     return x
 
