@@ -48,9 +48,10 @@ def load_model(params_file: str | None, overrides: Sequence[str]):
 
 def whole_periods_text(duration: float, period: float, unit: str, detail: str = '') -> str:
     """'' when ``duration`` is a whole number (>= 1) of ``period`` (to 1e-9 of it), else the
-    reason, naming the nearest durations that are: a run never silently covers another span
-    than the one asked for, nor nothing at all. ``unit`` names one period (``'control
-    period'``), ``detail`` follows its length (``' at --rate 2 Hz'``)."""
+    reason (to follow ``--duration X s: ``), naming the nearest durations that are: a run
+    never silently covers another span than the one asked for, nor nothing at all. ``unit``
+    names one period (``'control period'``), ``detail`` follows its length (``' at --rate 2
+    Hz'``)."""
     import math
 
     k = duration / period
@@ -59,11 +60,10 @@ def whole_periods_text(duration: float, period: float, unit: str, detail: str = 
         return ''
     lo = math.floor(k)
     if lo < 1:
-        return (f'--duration {duration:g} s is shorter than one {unit} ({period:g} s{detail}): '
-                f'nothing would be computed; use a multiple of {period:g} s')
+        return (f'shorter than one {unit} ({period:g} s{detail}): nothing would be computed; '
+                f'use a multiple of {period:g} s')
     choice = ' or '.join(f'{x * period:.12g}' for x in (lo, lo + 1))
-    return (f'--duration {duration:g} s is not a whole number of {unit}s ({period:g} s'
-            f'{detail}); use {choice} s')
+    return f'not a whole number of {unit}s ({period:g} s{detail}); use {choice} s'
 
 
 SIMULATE_MAX_SAMPLES = 1_000_000
@@ -88,7 +88,7 @@ def _simulate(args) -> int:
                        'computes nothing)')
     whole = whole_periods_text(args.duration, args.dt, 'step', ' of --dt')
     if whole:
-        raise CliError(f'simulate: {whole}')
+        raise CliError(f'simulate: --duration {args.duration:g} s: {whole}')
     if n > SIMULATE_MAX_SAMPLES:
         raise CliError(f'simulate: --duration {args.duration:g} s at --dt {args.dt:g} s is '
                        f'{n} samples, more than the {SIMULATE_MAX_SAMPLES} simulate computes '

@@ -103,6 +103,12 @@ def test_a_number_is_written_as_a_csv_number(tmp_path, text):
     one_line_error(proc, 'line 3', 'f_C')
 
 
+def test_an_absurd_force_is_refused_with_its_line(tmp_path):
+    path = forces_file(tmp_path / 'big.csv', rows=('0,0,0,0,1e300,0,0', '1,0,0,0,0,0,0'))
+    one_line_error(closed_loop('--forces', str(path), '--duration', '0.01', cwd=tmp_path),
+                   'line 2', 'f_D', '1e300')
+
+
 def test_messages_quote_plain_numbers(tmp_path):
     path = forces_file(tmp_path / 'dup.csv', rows=('0,0,0,0,0,0,0', '0.5,0,0,0,0,0,0',
                                                    '0.5,0,0,0,0,0,0'))
@@ -127,3 +133,117 @@ def test_a_huge_data_line_is_refused_by_its_length(tmp_path):
     path.write_text(HEADER + '\n0,0,0,0,0,0,0' + ' ' * 1_000_000 + '\n')
     one_line_error(closed_loop('--forces', str(path), '--duration', '0.01', cwd=tmp_path),
                    str(path), 'line 2', 'longer than')
+
+
+# -- item 8: the work is bounded up front ------------------------------------------------------
+
+def test_a_run_of_too_many_physics_steps_is_refused_before_any_work(tmp_path):
+    proc = closed_loop('--rate', '1e6', '--plant-param', 'sim.timestep:=1.0e-6',
+                       '--duration', '600', cwd=tmp_path, timeout=60)
+    one_line_error(proc, '600000000 physics steps', '6000000', 'sim.timestep')
+
+
+def test_a_run_of_too_many_control_periods_is_refused_before_any_work(tmp_path):
+    proc = closed_loop('--rate', '1e4', '--duration', '600', cwd=tmp_path, timeout=60)
+    one_line_error(proc, '6000000 control periods', '1000000', '--rate')
+
+
+def _peak_rss_kib(*args: str, cwd) -> int:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, '-m', 'hybrid_robot_dynamics', 'closed-loop',
+                             '--scenario', 'general', *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, env=env, cwd=cwd, preexec_fn=_limit)
+    try:
+        _, status, usage = os.wait4(proc.pid, 0)
+    finally:
+        proc.returncode = 0
+        err = proc.stderr.read().decode()
+        proc.stderr.close()
+    assert os.waitstatus_to_exitcode(status) == 0, err
+    return usage.ru_maxrss
+
+
+def test_memory_is_flat_in_the_length_of_the_run(tmp_path):
+    """10 kHz control: 2,000 against 8,000 control periods. Before, every reference and
+    every sample was kept (about 0.8 KB a period: 4.8 MB more for the longer run, 2.9 GB for
+    600 s); now the references are computed in blocks of 1,024 periods and only the
+    figures are kept."""
+    short = _peak_rss_kib('--rate', '1e4', '--duration', '0.2', cwd=tmp_path)
+    long = _peak_rss_kib('--rate', '1e4', '--duration', '0.8', cwd=tmp_path)
+    assert long - short < 2048, (short, long)
+
+
+# -- item 9: success for nothing ---------------------------------------------------------------
+
+@pytest.mark.parametrize('args, needles', [
+    (['--rate', '0.001'], ['--duration 3 s', 'shorter than one control period', '1000 s',
+                           'nothing would be computed']),
+    (['--rate', '2', '--duration', '3.2'], ['--duration 3.2 s', 'whole number', '0.5 s',
+                                             '3 or 3.5']),
+    (['--open-loop', '--rate', '0.001'], ['--duration 3 s', 'one record period']),
+    (['--open-loop', '--rate', '400', '--duration', '0.011'], ['--duration 0.011 s',
+                                                               'whole number of record',
+                                                               '0.01 or 0.0125 s']),
+])
+def test_a_duration_that_is_not_whole_periods_is_refused(tmp_path, args, needles):
+    one_line_error(closed_loop(*args, cwd=tmp_path, timeout=60), *needles)
+
+
+def test_a_divergence_fails_with_status_3_and_keeps_its_figures(tmp_path):
+    """A loop-closure bound no real step meets: the plant diverges at the first check
+    (1 ms). The table and the JSON line show the run up to there, stderr says why in one
+    line, the status is 3."""
+    out = tmp_path / 'o.csv'
+    proc = closed_loop('--plant-param', 'sim.max_residual_m:=1.0e-300', '--duration', '0.1',
+                       '--csv', str(out), cwd=tmp_path)
+    one_line_error(proc, 'diverged', 'loop-closure residual', status=3)
+    s = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert s['diverged'] and 'loop-closure' in s['diverged']
+    assert 0.0 < s['sim_seconds'] < 0.01, s
+    rows = out.read_text().splitlines()
+    assert float(rows[-1].split(',')[0]) == pytest.approx(s['sim_seconds'], abs=1e-12)
+
+
+def test_an_unstable_loop_diverges_with_status_3(tmp_path):
+    """PD held over 0.5 s periods (2 Hz) is unstable: the residual grows past
+    sim.max_residual_m at 2.5 s. Any divergence the plant reports (a non-finite state, the
+    residual, a stroke out of its cylinder) fails the run the same way."""
+    proc = closed_loop('--rate', '2', '--duration', '3', cwd=tmp_path)
+    one_line_error(proc, 'diverged', 'at t = 2.5', status=3)
+    s = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert s['diverged'] and 2.5 <= s['sim_seconds'] < 2.51, s
+
+
+# -- item 10: outputs are checked before any work ----------------------------------------------
+
+def test_a_symlinked_output_is_refused_before_any_input_is_read(tmp_path):
+    victim = tmp_path / 'victim'
+    victim.write_text('keep')
+    link = tmp_path / 'o.csv'
+    link.symlink_to(victim)
+    proc = closed_loop('--forces', str(tmp_path / 'missing.csv'), '--csv', str(link),
+                       cwd=tmp_path)
+    one_line_error(proc, str(link), 'symbolic link')
+    assert victim.read_text() == 'keep'
+
+
+@pytest.mark.parametrize('args, needles', [
+    (['--plot', 'o.nope'], ['o.nope', 'png']),
+    (['--csv', 'no/such/dir/o.csv'], ['no/such/dir/o.csv', 'does not exist']),
+    (['--plot', 'sub'], ['sub', 'not a regular file']),
+    (['--csv', 'o.csv', '--plot', 'o.csv'], ['o.csv', 'twice']),
+])
+def test_outputs_are_refused_before_any_work(tmp_path, args, needles):
+    (tmp_path / 'sub').mkdir()
+    proc = closed_loop('--forces', 'missing.csv', *args, cwd=tmp_path)
+    one_line_error(proc, *needles)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['sub']
+
+
+def test_outputs_are_written_and_no_temporary_is_left(tmp_path):
+    proc = closed_loop('--duration', '0.02', '--csv', 'o.csv', '--plot', 'o.png',
+                       cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['o.csv', 'o.png']
+    rows = (tmp_path / 'o.csv').read_text().splitlines()
+    assert len(rows) == 1 + 21     # the header, then t = 0 .. 0.02 s at 1 kHz

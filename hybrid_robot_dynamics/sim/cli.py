@@ -5,16 +5,33 @@ controller (or open loop), argument parsing and reporting only.
 NAME:=VALUE`` the simulated robot (model parameters and ``sim.*``), both on the params file
 of ``--params`` (default: the paper's robot), so a wrong model can be tried on purpose.
 The output is a table and, last, one JSON line with the run's figures.
+
+Everything is checked before any work: the outputs (``--csv``, ``--plot``: not an input, not
+named twice, not a symlink, in an existing directory, a plot format matplotlib writes; their
+temporaries are created at once), then the inputs and settings, then the run's size
+(:func:`.loop.plan_run`: a whole number of periods, at most ``MAX_PERIODS`` periods and
+``MAX_STEPS`` physics steps). Exit status: 0, 2 for anything refused (one line on stderr),
+3 when the simulation diverged (the table, the JSON line and the outputs cover the run up to
+the divergence; stderr says why in one line), 130 on SIGINT.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
+
+EXIT_DIVERGED = 3
+"""Exit status of a run whose simulation diverged (non-finite state, loop-closure residual,
+or any other divergence the plant reports)."""
 
 EPILOG = ('Prints a table and ends with one JSON line: max_position_error_m, '
           'max_orientation_error_rad, max_stroke_error_m, max_lower_yaw_rad, '
-          'rms_feedback_force_N, sim_seconds, wall_seconds (and mode, scenario, diverged).')
+          'rms_feedback_force_N, sim_seconds, wall_seconds (and mode, scenario, diverged). '
+          'The duration must be a whole number of periods of --rate; a run takes at most '
+          '1,000,000 periods and 6,000,000 physics steps. Exit status: 0 done, 2 refused '
+          '(one line on stderr), 3 the simulation diverged (figures up to there, the reason '
+          'on stderr), 130 interrupted.')
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -84,26 +101,46 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
+    import contextlib
+
+    from .. import report
+    from ..outputs import atomic_file, atomic_path, check_outputs, exit_on_signals
+    from .loop import series_csv_header
+
+    # the outputs first, before any input is read: then their temporaries, which also
+    # refuse a symlink, a target that is not a regular file and a missing directory
+    check_outputs([args.csv, args.plot], [args.params, args.forces])
+    if args.plot:
+        report.check_plot_path(args.plot)
+    with exit_on_signals(), contextlib.ExitStack() as stack:
+        fh = stack.enter_context(atomic_file(args.csv, 'w', encoding='ascii', newline='\n')) \
+            if args.csv else None
+        png = stack.enter_context(atomic_path(args.plot)) if args.plot else None
+        run = _prepare(args)
+        if fh is not None:
+            fh.write(series_csv_header())
+        result, plant, title = run(keep_series=png is not None, csv=fh)
+        if png is not None:
+            from .loop import plot
+            plot(png, result, title, report.plot_format(args.plot))
+    return _report(args, result, plant, title)
+
+
+def _prepare(args):
+    """Read and check every input and setting, and the run's size, before any work; the run
+    to do, as a function of (keep_series, csv)."""
     from .. import params
+    from ..errors import ParameterError
     from ..model import build_model
-    from ..outputs import check_outputs
+    from .builder import sim_settings
     from .controller import controller_gains
-    from .loop import (
-        closed_loop,
-        forces_loop,
-        open_loop,
-        plot,
-        read_forces_csv,
-        write_series_csv,
-    )
+    from .loop import closed_loop, forces_loop, open_loop, plan_run, read_forces_csv
     from .plant import Plant
 
-    check_outputs([args.csv, args.plot], [args.params, args.forces])
     base = params.load_params_file(args.params) if args.params else params.defaults()
     ctrl_over = dict(params.parse_override(t) for t in args.overrides)
     for name, value in ctrl_over.items():
         if name in params.SIM_PARAMETER_NAMES:
-            from ..errors import ParameterError
             raise ParameterError(name, value, 'a sim.* parameter belongs to the plant: use '
                                  '--plant-param')
     controller_model = build_model(ctrl_over, base=base)
@@ -119,26 +156,39 @@ def _run(args) -> int:
     if args.max_effort is not None:
         gains_over['max_effort'] = [args.max_effort]
     gains = controller_gains(gains_over)
-    plant = Plant(plant_model, sim_over)
+    settings = sim_settings(sim_over)
+    open_loop_run = args.open_loop or args.forces
+    plan_run(args.rate, args.duration, settings.timestep,
+             'record period' if open_loop_run else 'control period')
+    table = read_forces_csv(args.forces) if args.forces else None
+    plant = Plant(plant_model, settings)
     if args.open_loop:
-        result = open_loop(controller_model, plant, args.scenario, args.duration, args.rate)
         what = 'open loop on the library\'s forces (step midpoints)'
     elif args.forces:
-        table = read_forces_csv(args.forces)
-        result = forces_loop(table, plant, args.scenario, args.duration, args.rate)
         what = f'open loop on {args.forces} ({len(table.t)} samples, interpolated)'
     else:
-        result = closed_loop(controller_model, plant, args.scenario, gains, args.rate,
-                             args.duration)
         ff = 'feedforward + PD' if gains.feedforward else 'PD only'
         what = (f'closed loop, {ff}, kp {_gain_text(gains.kp)} N/m, kd '
                 f'{_gain_text(gains.kd)} N s/m at {args.rate:g} Hz')
-    s = result.summary()
     title = f'scenario {args.scenario}: {what}'
-    if args.csv:
-        write_series_csv(args.csv, result)
-    if args.plot:
-        plot(args.plot, result, title)
+
+    def run(**out):
+        if args.open_loop:
+            r = open_loop(controller_model, plant, args.scenario, args.duration, args.rate,
+                          **out)
+        elif args.forces:
+            r = forces_loop(table, plant, args.scenario, args.duration, args.rate, **out)
+        else:
+            r = closed_loop(controller_model, plant, args.scenario, gains, args.rate,
+                            args.duration, **out)
+        return r, plant, title
+    return run
+
+
+def _report(args, result, plant, title: str) -> int:
+    from ..errors import cut
+
+    s = result.summary()
     print(title)
     print(f'plant: sim.timestep {plant.dt:g} s, {plant.settings.integrator}, translation '
           f'lock {"on" if plant.settings.translation_lock else "off"}'
@@ -159,7 +209,13 @@ def _run(args) -> int:
         print(f'diverged: {result.diverged}')
     if args.csv or args.plot:
         print('wrote ' + ' and '.join(x for x in (args.csv, args.plot) if x))
-    print(json.dumps(s))
+    print(json.dumps(s), flush=True)
+    if result.diverged:
+        reason = cut(' '.join(str(result.diverged).split()), 400)
+        print(f'error: closed-loop: the simulation diverged: {reason}; the figures cover '
+              f't = 0 .. {result.sim_seconds:.6g} s of the {args.duration:g} s asked for',
+              file=sys.stderr)
+        return EXIT_DIVERGED
     return 0
 
 
