@@ -214,6 +214,19 @@ def test_an_unstable_loop_diverges_with_status_3(tmp_path):
     assert s['diverged'] and 2.5 <= s['sim_seconds'] < 2.51, s
 
 
+def test_a_state_gone_non_finite_has_no_figures(tmp_path):
+    """1e9 N on every leg: the state is NaN after a step, the plant sees it at its next check
+    (10 steps), and the samples in between are not finite. The figures are null, never the
+    0.0 of the finite samples before."""
+    path = forces_file(tmp_path / 'huge.csv', rows=('0,1e9,-1e9,1e9,-1e9,1e9,-1e9',))
+    proc = closed_loop('--forces', str(path), '--rate', '1e4', '--duration', '0.1',
+                       cwd=tmp_path)
+    one_line_error(proc, 'diverged', 'non-finite', status=3)
+    s = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert s['max_position_error_m'] is None and s['max_stroke_error_m'] is None, s
+    assert 0.0 < s['sim_seconds'] <= 0.0011, s
+
+
 # -- item 10: outputs are checked before any work ----------------------------------------------
 
 def test_a_symlinked_output_is_refused_before_any_input_is_read(tmp_path):

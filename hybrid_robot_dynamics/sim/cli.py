@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 EXIT_DIVERGED = 3
@@ -209,7 +210,9 @@ def _report(args, result, plant, title: str) -> int:
         print(f'diverged: {result.diverged}')
     if args.csv or args.plot:
         print('wrote ' + ' and '.join(x for x in (args.csv, args.plot) if x))
-    print(json.dumps(s), flush=True)
+    # a figure that is not finite (a state gone non-finite) is null, never NaN or 0.0
+    print(json.dumps({k: None if isinstance(v, float) and not math.isfinite(v) else v
+                      for k, v in s.items()}), flush=True)
     if result.diverged:
         reason = cut(' '.join(str(result.diverged).split()), 400)
         print(f'error: closed-loop: the simulation diverged: {reason}; the figures cover '

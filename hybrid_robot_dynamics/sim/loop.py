@@ -238,10 +238,12 @@ class _Recorder:
         else:
             b[:, 9] = np.unwrap(np.r_[self._yaw_raw, raw])[1:] + (self._yaw - self._yaw_raw)
         self._yaw_raw, self._yaw = float(raw[-1]), float(b[-1, 9])
+        # a non-finite sample (a state going non-finite between the plant's checks) makes
+        # the figure NaN: never a peak of the finite samples only
         with np.errstate(invalid='ignore'):
             peaks = np.array([np.max(np.abs(b[:, 1:7])), np.max(np.abs(b[:, 7])),
                               np.max(np.abs(b[:, 8])), np.max(np.abs(b[:, 9]))])
-        self._peaks = np.fmax(self._peaks, peaks)
+        self._peaks = np.maximum(self._peaks, peaks)
         self._sum_fb2 += float(np.sum(b[:, 10:16] ** 2))
         self.n += m
         if self.csv is not None:
