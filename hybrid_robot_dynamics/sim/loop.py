@@ -27,7 +27,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import re
 import time
 from array import array
 from dataclasses import dataclass, field
@@ -425,8 +424,6 @@ MAX_FIELD_CHARS = 64
 MAX_LINE_CHARS = 65_536
 """A forces CSV line (the header included) longer than this is refused once this much of it
 is read: the exchange CSV's lines are about 600 characters."""
-_NUMBER = re.compile(r'[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?')
-_NON_FINITE = re.compile(r'[+-]?(?:inf|infinity|nan)', re.IGNORECASE)
 
 
 def read_forces_csv(path: str) -> ForceTable:
@@ -529,13 +526,14 @@ def _number(name: str, line_no: int, column: str, text: str) -> float:
     if len(s) > MAX_FIELD_CHARS:
         raise LoopError(f'{name}: line {line_no}: {column}', s[:200],
                         f'longer than {MAX_FIELD_CHARS} characters')
-    if _NON_FINITE.fullmatch(s):
+    try:
+        # float() alone reads '1_0' as 10 and other scripts' digits as digits
+        if not s.isascii() or '_' in s:
+            raise ValueError(s)
+        x = float(s)
+    except ValueError:
         raise LoopError(f'{name}: line {line_no}: {column}', s,
-                        'must be finite (NaN or inf refused)')
-    if not _NUMBER.fullmatch(s):
-        raise LoopError(f'{name}: line {line_no}: {column}', s,
-                        'not a number (a plain decimal number, e.g. -1.5e-3)')
-    x = float(s)
+                        'not a number (a plain decimal number, e.g. -1.5e-3)') from None
     if not math.isfinite(x):
         raise LoopError(f'{name}: line {line_no}: {column}', s,
                         'must be finite (NaN or inf refused)')
