@@ -246,11 +246,24 @@ CONTROLLER_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('feedforward', BOOL, True, '',
               'add the inverse-dynamics force f to the PD command'),
     ParamSpec('max_effort', DOUBLE_ARRAY, [0.0], 'N',
-              'the command is clipped to +-max_effort, shared or per leg; 0 means no clip',
-              low=0.0, length=(1, 6)),
+              'the command is clipped to +-max_effort, shared or per leg; 0 means no clip '
+              '(a command beyond +-1e9 N, the simulated robot\'s bound, is never published)',
+              low=0.0, high=1e9, length=(1, 6)),
     ParamSpec('input_timeout_s', DOUBLE, 0.1, 's',
-              'age of the newest reference or measurement after which the inputs are stale',
+              'age of the newest reference or measurement after which the inputs are stale '
+              '(wall time; in lockstep also a reference whose stamp is this much older than '
+              'the measurement\'s, or a measurement that waited this long for its reference)',
               low=0.0, low_open=True),
+    ParamSpec('recovery_speed', DOUBLE, 0.1, 'm/s',
+              'after stale input, the reference returns from the held pose to the live one '
+              'along a ramp that adds at most this speed to any stroke (a distance D takes '
+              'about 1.5 D / recovery_speed; the command is continuous where the ramp starts '
+              'and ends); 0.1: about the fastest stroke speed of the paper\'s motions '
+              '(0.13 m/s)', low=0.0, low_open=True, high=10.0),
+    ParamSpec('max_input_speed', DOUBLE, 10.0, 'm/s',
+              'largest |stroke speed| a reference or a measurement may carry; beyond it the '
+              'message is refused (as a stroke outside the cylinder is)', low=0.0,
+              low_open=True, high=1e6),
     ParamSpec('on_stale', STRING, 'pd_hold', '',
               'stale inputs: "pd_hold" (PD to the last reference stroke with zero reference '
               'speed, the last feedforward force kept), "hold_last" (repeat the last '

@@ -1,6 +1,7 @@
 """The reference actuator controller (executable ``actuator_controller``, node
 ``actuator_controller``): actuator-space PD plus feedforward, the part a ros2_control effort
-controller with PID plays on hardware.
+controller with PID plays on hardware. The logic is :class:`..sim.controller.Controller`
+(pure, tested without ROS); this node is its wiring.
 
 Topics (names, types and QoS from :mod:`..interface`):
 
@@ -13,9 +14,11 @@ Topics (names, types and QoS from :mod:`..interface`):
       command = (f if feedforward else 0) + kp (lambda_ref - lambda) + kd (v_ref - v)
 
   clipped to +-``max_effort`` -- computed by :func:`..sim.controller.actuator_command` (the
-  law the library's closed loop uses too), never NaN, always six values;
-* ``/diagnostics`` at 1 Hz and promptly on a change: stale inputs, refused messages, the last
-  stroke error and feedback force, the gains.
+  law the library's closed loop uses too); always six finite values within +-``max_effort``
+  (where set) and +-1e9 N;
+* ``/diagnostics`` at 1 Hz and promptly on a change: the reference's state (tracking, stale
+  with the reason, recovering, held), stale measurements, refusals (counted, the last one
+  named: field, value, reason), the last stroke error and feedback force, the settings.
 
 When a command is computed:
 
@@ -29,21 +32,31 @@ When a command is computed:
   the reference of its instant: the run is deterministic. The controller itself needs no
   ``use_sim_time``.
 
-Stale inputs (``input_timeout_s``, wall time, so that it also works when sim time stands
-still): with the *reference* stale (none for ``input_timeout_s``) each measurement gets the
-command ``on_stale`` says: ``pd_hold`` (PD to the last reference stroke with zero reference
-speed, plus the last feedforward force if ``feedforward``), ``hold_last`` (the last command
-again) or ``zero`` (zero force: the robot falls). With the *measurement* stale nothing is
-published (there is nothing to feed back; an effort interface, the simulated robot's too,
-holds the last command). Both show as WARN in the diagnostics. Before the first reference
+Stale reference (``input_timeout_s``): none for ``input_timeout_s`` of wall time (so that it
+also works when sim time stands still), or in lockstep the newest one stamped more than
+``input_timeout_s`` before the measurement, or a measurement that waited ``input_timeout_s``
+for its reference. Each measurement then gets at once the command ``on_stale`` says:
+``pd_hold`` (PD to the last applied reference stroke with zero reference speed, plus its
+feedforward force if ``feedforward``), ``hold_last`` (the last command again) or ``zero``
+(zero force: the robot falls), so the loop keeps its rate. When fresh references return,
+the reference ramps from the held pose back to the live one, adding at most
+``recovery_speed`` to any stroke's speed; the diagnostics say "recovering" until it is back.
+With the *measurement* stale nothing is published (there is nothing to feed back; an effort
+interface, the simulated robot's too, holds the last command). Before the first reference
 nothing is published.
 
-Bad input (names missing, lengths wrong, NaN/inf) is refused: counted, named in the
-diagnostics (field and value), the message ignored.
+Refused (counted, named in the diagnostics with field and value, the message ignored: the last
+good input stays in use until it goes stale): a message with names missing or repeated,
+lengths wrong, a value not finite, a stroke outside the cylinder [-l1, l2 - l1] (from the
+``geometry.*`` parameters), a speed beyond ``max_input_speed``, a feedforward beyond 1e9 N. A
+computed command that is not six finite values within the bound is not published: the
+``on_stale`` command (or the last good command) is, and the diagnostics say ERROR.
 
 Parameters: ``CONTROLLER_PARAMETERS`` (``kp``, ``kd``: one shared value or six; ``feedforward``,
-switchable live; ``max_effort``; ``input_timeout_s``; ``on_stale``; ``lockstep``), declared with
-descriptors; a change is validated whole and swapped in whole, or refused with the reason.
+switchable live; ``max_effort``; ``input_timeout_s``; ``on_stale``; ``recovery_speed``;
+``max_input_speed``; ``lockstep``) and the six ``geometry.*`` parameters that set the
+cylinder's stroke (the robot's params file applies), declared with descriptors; a change is
+validated whole and swapped in whole, or refused with the reason.
 """
 
 from __future__ import annotations
@@ -63,8 +76,9 @@ from std_msgs.msg import Float64MultiArray
 
 from .. import interface as itf
 from ..errors import HybridRobotError, shown
-from ..params import CONTROLLER_PARAMETERS, coerce
-from ..sim.controller import actuator_command, controller_gains, stale_command
+from ..model import build_model
+from ..params import CONTROLLER_PARAMETERS, coerce, spec
+from ..sim.controller import GEOMETRY_NAMES, Controller, InputError, controller_gains
 from . import runtime
 from .diagnostics import diagnostic_array
 from .parameters import checked_value, declare_table, integers_to_doubles
@@ -85,16 +99,13 @@ _INDEX = {name: i for i, name in enumerate(itf.ACTUATOR_NAMES)}
 _NAMES = list(itf.ACTUATOR_NAMES)
 
 
-class InputError(HybridRobotError):
-    """A refused ``actuator_states`` or ``joint_states`` message."""
-
-
 def actuator_values(msg: JointState, topic: str, effort: bool
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """``(position, velocity, effort or None)`` of the six actuators, each (6,) in the order
     A..F, from a JointState whose ``name`` holds ``actuator_A..F`` in any order (other joints
     allowed). Raises :class:`InputError` naming ``topic``'s field for a missing or repeated
-    actuator, a too short array, or a value that is not finite."""
+    actuator or an array whose length is not one per name (the values themselves are checked
+    by :func:`..sim.controller.check_inputs`)."""
     names = msg.name
     n = len(names)
     if n > MAX_JOINTS:
@@ -121,14 +132,7 @@ def actuator_values(msg: JointState, topic: str, effort: bool
             raise InputError(f'{topic}.{f}', f'{len(arr)} values',
                              f'expected {n} (one per name)')
         a = np.array(arr, dtype=float)
-        if idx is not None:
-            a = a[idx]
-        bad = ~np.isfinite(a)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise InputError(f'{topic}.{f}', a.tolist(), f'{_NAMES[k]}: {a[k]!r} is not finite',
-                             leg='ABCDEF'[k])
-        out.append(a)
+        out.append(a if idx is None else a[idx])
     return out[0], out[1], (out[2] if effort else None)
 
 
@@ -142,39 +146,26 @@ class ActuatorController(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self._specs = {p.name: p for p in CONTROLLER_PARAMETERS}
-        declared = declare_table(self, CONTROLLER_PARAMETERS)
-        self._values = {n: coerce(n, v, CONTROLLER_PARAMETERS) for n, v in declared.items()}
-        self._gains = controller_gains(self._values)
+        table = CONTROLLER_PARAMETERS + tuple(spec(n) for n in GEOMETRY_NAMES)
+        self._specs = {p.name: p for p in table}
+        declared = declare_table(self, table)
+        self._values = {n: coerce(n, v, self._specs) for n, v in declared.items()}
+        self._gains = _gains(self._values)
         known = set(self._specs) | {'use_sim_time'}
         others = sorted(set(getattr(self, '_parameter_overrides', {})) - known)
         if others:  # a shared params file (/**) carries the other nodes' parameters too
             self.get_logger().info(f'{len(others)} parameters in the overrides are not '
                                    f'this node\'s, ignored: {", ".join(others)[:300]}')
         self._lockstep = bool(self._values['lockstep'])
+        self._core = Controller(self._gains, self._lockstep)
         self._pending = None
         self.add_pre_set_parameters_callback(
             lambda params: integers_to_doubles(self._specs, params))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        self._ref = None  # (lambda_ref, v_ref, f, stamp ns) of the newest valid reference
-        self._meas = None  # (lambda, v, stamp ns)
-        self._ref_mono: float | None = None
-        self._meas_mono: float | None = None
-        self._commanded_ns: int | None = None  # sim time: the stamp last commanded
-        self._last_command = np.zeros(6)
-        self._counts = {'references received': 0, 'references refused': 0,
-                        'measurements received': 0, 'measurements refused': 0,
-                        'commands published': 0, 'stale commands': 0,
-                        'commands not finite': 0}
-        self._last_error: HybridRobotError | None = None
-        self._last_refused = False
-        self._bad_command = False
-        self._stale_ref = False
-        self._stale_meas = False
-        self._stroke_error = math.nan
-        self._feedback_force = math.nan
+        self._state_key = None  # what the diagnostics said last (a change publishes them)
+        self._reported_state = 'waiting'
         self._diag_dirty = True
         self._last_diag_mono = -math.inf
 
@@ -197,143 +188,88 @@ class ActuatorController(Node):
         self.get_logger().info(
             f'ready: actuator_states + joint_states -> actuator_commands (feedforward '
             f'{str(g.feedforward).lower()}, kp {_vec_text(g.kp)}, kd {_vec_text(g.kd)}, '
-            f'pairing {"by stamp (lockstep)" if self._lockstep else "newest reference"})')
+            f'pairing {"by stamp (lockstep)" if self._lockstep else "newest reference"}, '
+            f'recovery_speed {g.recovery_speed:g} m/s)')
 
     # -- inputs -------------------------------------------------------------------------------
 
-    def _read(self, msg: JointState, topic: str, effort: bool, refused: str):
+    def _read(self, msg: JointState, topic: str, effort: bool, what: str):
         """(lambda, v, f) of an input message, or None after refusing it (counted under
-        ``refused``, diagnosed)."""
+        ``what``, diagnosed)."""
         try:
             return actuator_values(msg, topic, effort=effort)
         except HybridRobotError as err:
-            self._refuse(err, refused)
+            self._core.refuse(err, what)
         except Exception as err:  # noqa: BLE001 - never die in a callback
-            self._refuse(InputError(topic, None, f'internal error: {err!r}'), refused)
+            self._core.refuse(InputError(topic, None, f'internal error: {err!r}'), what)
         return None
 
     @runtime.guarded
     def _on_reference(self, msg: JointState) -> None:
-        self._counts['references received'] += 1
-        got = self._read(msg, itf.ACTUATOR_STATES.name, True, 'references refused')
-        if got is None:
-            return
-        lam, v, f = got
-        self._ref = (lam, v, f, _ns(msg.header.stamp))
-        self._ref_mono = time.monotonic()
-        if self._stale_ref or self._last_refused:
-            self._stale_ref = self._last_refused = False
-            self._mark_diagnostics()
-        if self._lockstep:
-            self._try_pair()
+        got = self._read(msg, itf.ACTUATOR_STATES.name, True, 'references')
+        cmd = None
+        if got is not None:
+            cmd = self._core.reference(*got, _ns(msg.header.stamp), time.monotonic())
+        self._send(cmd)
 
     @runtime.guarded
     def _on_measurement(self, msg: JointState) -> None:
-        self._counts['measurements received'] += 1
-        got = self._read(msg, itf.JOINT_STATES.name, False, 'measurements refused')
-        if got is None:
-            return
-        lam, v, _ = got
-        self._meas = (lam, v, _ns(msg.header.stamp))
-        self._meas_mono = time.monotonic()
-        if self._stale_meas or self._last_refused:
-            self._stale_meas = self._last_refused = False
-            self._mark_diagnostics()
-        if self._ref is None:
-            return
-        if self._reference_stale(self._meas_mono):
-            self._command_stale()
-        elif self._lockstep:
-            self._try_pair()
-        else:
-            self._command(self._ref)
+        got = self._read(msg, itf.JOINT_STATES.name, False, 'measurements')
+        cmd = None
+        if got is not None:
+            cmd = self._core.measurement(got[0], got[1], _ns(msg.header.stamp),
+                                         time.monotonic())
+        self._send(cmd)
 
-    def _refuse(self, err: HybridRobotError, counter: str) -> None:
-        self._counts[counter] += 1
-        self._last_refused = True
-        self._last_error = err
-        self.get_logger().warning(f'input refused: {err}', throttle_duration_sec=LOG_THROTTLE_S)
+    def _send(self, cmd) -> None:
+        """Publish ``cmd`` (a checked :class:`..sim.controller.Command`) if any; then report
+        what changed."""
+        if cmd is not None:
+            self._msg.data = cmd.force.tolist()
+            self._pub.publish(self._msg)
+        self._note_changes(time.monotonic())
+
+    def _note_changes(self, now: float) -> None:
+        core = self._core
+        state = core.reference_state(now)
+        meas_stale = core.measurement_stale(now)
+        c = core.counts
+        key = (state, meas_stale, core.last_refused, core.command_refused,
+               c['references refused'], c['measurements refused'], c['commands refused'])
+        if key == self._state_key:
+            return
+        if key[4:] != (self._state_key or (None,) * 7)[4:] and core.last_error is not None:
+            level = 'error' if core.command_refused else 'warning'
+            getattr(self.get_logger(), level)(f'refused: {core.last_error}',
+                                              throttle_duration_sec=LOG_THROTTLE_S)
+        if state != self._reported_state:
+            self._log_state(state)
+        self._state_key = key
         self._mark_diagnostics()
 
-    def _reference_stale(self, now: float) -> bool:
-        return self._ref_mono is not None and now - self._ref_mono > self._gains.input_timeout_s
-
-    # -- the law ------------------------------------------------------------------------------
-
-    def _try_pair(self) -> None:
-        ref, meas = self._ref, self._meas
-        if ref is None or meas is None:
-            return
-        if ref[3] == meas[2] and meas[2] != self._commanded_ns:
-            self._command(ref)
-
-    def _command(self, ref) -> None:
-        lam, v, stamp = self._meas
-        g = self._gains
-        cmd = actuator_command(g, ref[0], ref[1], ref[2], lam, v)
-        self._stroke_error = float(np.max(np.abs(ref[0] - lam)))
-        ff = ref[2] if g.feedforward else 0.0
-        self._feedback_force = float(np.sqrt(np.mean((cmd - ff) ** 2)))
-        self._publish(cmd, stamp)
-
-    def _command_stale(self) -> None:
-        g = self._gains
-        lam, v, stamp = self._meas
-        if self._commanded_ns == stamp and self._lockstep:
-            return
-        lam_ref, v_ref, f, _ = self._ref
-        cmd = stale_command(g, (lam_ref, v_ref, f), self._last_command, lam, v)
-        if g.on_stale == 'pd_hold':
-            self._stroke_error = float(np.max(np.abs(lam_ref - lam)))
-        self._counts['stale commands'] += 1
-        self._publish(cmd, stamp)
-
-    def _publish(self, cmd, stamp_ns: int) -> None:
-        cmd = np.asarray(cmd, dtype=float)
-        if cmd.shape != (6,) or not np.isfinite(cmd).all():
-            self._counts['commands not finite'] += 1
-            self._bad_command = True
-            self.get_logger().error(f'computed command {cmd.tolist()!r} is not six finite '
-                                    'values: nothing published',
-                                    throttle_duration_sec=LOG_THROTTLE_S)
-            self._mark_diagnostics()
-            return
-        self._msg.data = cmd.tolist()
-        self._pub.publish(self._msg)
-        self._last_command = cmd
-        self._commanded_ns = stamp_ns
-        self._counts['commands published'] += 1
-        if self._bad_command:
-            self._bad_command = False
-            self._mark_diagnostics()
+    def _log_state(self, state: str) -> None:
+        g, log = self._gains, self.get_logger()
+        if state == 'stale':
+            log.warning(f'reference stale ({self._core.stale_reason}): on_stale {g.on_stale}')
+        elif state == 'recovering':
+            log.info(f'reference back: ramping from the held pose at up to '
+                     f'{g.recovery_speed:g} m/s ({self._core.ramp_left():.3g} m to go)')
+        elif state == 'tracking' and self._reported_state in ('stale', 'recovering', 'held'):
+            log.info('tracking the reference again')
+        self._reported_state = state
 
     # -- stale inputs and diagnostics ---------------------------------------------------------
 
     @runtime.guarded
     def _on_watchdog(self) -> None:
         now = time.monotonic()
-        timeout = self._gains.input_timeout_s
-        if not self._stale_ref and self._reference_stale(now):
-            self._stale_ref = True
+        cmd = self._core.tick(now)
+        was_meas_stale = self._state_key is not None and self._state_key[1]
+        self._send(cmd)
+        if not was_meas_stale and self._state_key[1]:
             self.get_logger().warning(
-                f'reference stale (no actuator_states for {timeout:g} s): on_stale '
-                f'{self._gains.on_stale}')
-            self._mark_diagnostics()
-            meas = self._meas
-            if meas is not None and self._ref is not None and (
-                    (self._lockstep and meas[2] != self._commanded_ns)
-                    or now - self._meas_mono <= timeout):
-                # the newest measurement gets its command: in lockstep the robot waits for
-                # it (sim time stands still, however old the measurement is in wall time)
-                self._command_stale()
-        if not self._stale_meas and self._meas_mono is not None \
-                and now - self._meas_mono > timeout \
-                and not (self._lockstep and self._meas is not None
-                         and self._meas[2] != self._commanded_ns):
-            self._stale_meas = True
-            self.get_logger().warning(f'measurement stale (no joint_states for {timeout:g} s): '
-                                      'publishing nothing')
-            self._mark_diagnostics()
+                f'measurement stale (no joint_states for {self._gains.input_timeout_s:g} s): '
+                'publishing nothing')
         if self._diag_dirty and now - self._last_diag_mono >= DIAGNOSTICS_MIN_INTERVAL_S:
             self._publish_diagnostics()
 
@@ -347,53 +283,66 @@ class ActuatorController(Node):
         if time.monotonic() - self._last_diag_mono >= DIAGNOSTICS_MIN_INTERVAL_S:
             self._publish_diagnostics()
 
-    def _stale_text(self) -> str:
-        parts = [w for w, s in (('reference', self._stale_ref),
-                                ('measurement', self._stale_meas)) if s]
-        return ', '.join(parts) if parts else 'none'
-
-    def _level(self) -> tuple[int, str]:
-        g = self._gains
-        if self._bad_command:
-            return ERROR, 'a computed command was not finite: nothing published for it'
-        if self._stale_meas:
+    def _level(self, now: float) -> tuple[int, str, str, bool]:
+        """(level, message, reference state, measurement stale)."""
+        g, core = self._gains, self._core
+        state = core.reference_state(now)
+        meas_stale = core.measurement_stale(now)
+        e = core.last_error
+        if core.command_refused:
+            return ERROR, (f'computed command refused ({e.reason}): holding '
+                           f'(on_stale {g.on_stale}, else the last good command)'), state, \
+                meas_stale
+        if meas_stale:
             return WARN, (f'stale input: no joint_states for {g.input_timeout_s:g} s, '
-                          'publishing nothing')
-        if self._stale_ref:
-            return WARN, (f'stale input: no actuator_states for {g.input_timeout_s:g} s, '
-                          f'on_stale {g.on_stale}')
-        if self._last_refused:
-            e = self._last_error
-            return WARN, f'input refused: {e.field}: {e.reason}'
-        if self._ref is None or self._meas is None:
-            missing = [w for w, x in (('actuator_states', self._ref),
-                                      ('joint_states', self._meas)) if x is None]
-            return WARN, 'waiting for ' + ' and '.join(missing) + ': publishing nothing'
-        return OK, f'tracking ({"feedforward + PD" if g.feedforward else "PD only"})'
+                          'publishing nothing'), state, meas_stale
+        if state == 'stale':
+            return WARN, (f'stale input: {core.stale_reason}, on_stale {g.on_stale}'), state, \
+                meas_stale
+        if core.last_refused:
+            return WARN, f'input refused: {e.field}: {e.reason}', state, meas_stale
+        if not core.has_reference or not core.has_measurement:
+            missing = [w for w, x in (('actuator_states', core.has_reference),
+                                      ('joint_states', core.has_measurement)) if not x]
+            return WARN, 'waiting for ' + ' and '.join(missing) + ': publishing nothing', \
+                state, meas_stale
+        if state == 'recovering':
+            return WARN, (f'recovering: ramping from the held pose to the reference at up to '
+                          f'{g.recovery_speed:g} m/s ({core.ramp_left():.3g} m to go)'), \
+                state, meas_stale
+        return OK, f'tracking ({"feedforward + PD" if g.feedforward else "PD only"})', state, \
+            meas_stale
 
     @runtime.guarded
     def _publish_diagnostics(self) -> None:
-        level, message = self._level()
-        g = self._gains
-        e = self._last_error
         now = time.monotonic()
-
-        def age(t):
-            return f'{now - t:.6g}' if t is not None else 'nan'
+        level, message, state, meas_stale = self._level(now)
+        g, core = self._gains, self._core
+        e = core.last_error
+        stale = [w for w, x in (('reference', state == 'stale'), ('measurement', meas_stale))
+                 if x]
+        lo, hi = g.stroke_range
         values = [
             ('feedforward', str(g.feedforward).lower()),
             ('kp (N/m)', _vec_text(g.kp)),
             ('kd (N s/m)', _vec_text(g.kd)),
             ('max_effort (N)', _vec_text(g.max_effort)),
+            ('command bound (N)', _vec_text(g.command_bound)),
             ('on_stale', g.on_stale),
             ('input_timeout_s', f'{g.input_timeout_s:g}'),
+            ('recovery_speed (m/s)', f'{g.recovery_speed:g}'),
+            ('max_input_speed (m/s)', f'{g.max_input_speed:g}'),
+            ('stroke range (m)', f'[{lo:.6g}, {hi:.6g}]'),
             ('pairing', 'by stamp (lockstep)' if self._lockstep else 'newest reference'),
-            ('stale input', self._stale_text()),
-            ('reference age (s)', age(self._ref_mono)),
-            ('measurement age (s)', age(self._meas_mono)),
-            ('last max stroke error (m)', f'{self._stroke_error:.6g}'),
-            ('last rms feedback force (N)', f'{self._feedback_force:.6g}'),
-            *((k, str(v)) for k, v in self._counts.items()),
+            ('reference state', state),
+            ('stale input', ', '.join(stale) if stale else 'none'),
+            ('stale reason', core.stale_reason if state == 'stale' else ''),
+            ('ramp left (m)', f'{core.ramp_left():.6g}'),
+            ('reference age (s)', f'{core.reference_age(now):.6g}'),
+            ('measurement age (s)', f'{core.measurement_age(now):.6g}'),
+            ('last max stroke error (m)', f'{core.stroke_error:.6g}'),
+            ('last rms feedback force (N)', f'{core.feedback_force:.6g}'),
+            *((k, str(v)) for k, v in core.counts.items()),
             ('last refusal field', e.field if e else ''),
             ('last refusal value', shown(e.value) if e else ''),
             ('last refusal reason', e.reason if e else ''),
@@ -414,8 +363,8 @@ class ActuatorController(Node):
                 sp = self._specs.get(p.name)
                 if sp is None:
                     continue
-                values[p.name] = checked_value(sp, p, CONTROLLER_PARAMETERS)
-            gains = controller_gains(values)
+                values[p.name] = checked_value(sp, p, self._specs)
+            gains = _gains(values)
         except HybridRobotError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self._pending = (values, gains)
@@ -429,10 +378,19 @@ class ActuatorController(Node):
         changed = [p for p in parameters if p.name in self._specs]
         self._values, self._gains = values, gains  # swapped in whole
         self._lockstep = bool(values['lockstep'])
+        self._core.configure(gains, self._lockstep)
         if changed:
             self.get_logger().info('parameters updated: ' + ', '.join(
                 f'{p.name}={p.value!r}' for p in changed))
         self._mark_diagnostics()
+
+
+def _gains(values: dict):
+    """The controller's settings from the node's whole parameter set: the controller table,
+    and the cylinder's stroke from the geometry (the model's other parameters at their
+    defaults: they do not change the stroke). Raises HybridRobotError."""
+    model = build_model({n: values[n] for n in GEOMETRY_NAMES})
+    return controller_gains({p.name: values[p.name] for p in CONTROLLER_PARAMETERS}, model)
 
 
 def _vec_text(v) -> str:
