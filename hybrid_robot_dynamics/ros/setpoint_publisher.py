@@ -6,7 +6,11 @@ with identity rotation, upper_platform at G + (0, 0, h) with q_base_upper; twist
 (G_dot, omega); accelerations G_ddot / (G_ddot, eps)) at ``rate_hz``, frame
 ``base_frame``. Stamps come from the node clock: the k-th setpoint is stamped
 t_start + k / rate_hz (t_start = the clock when publishing starts), the time of its sample
-on the motion, so consumers see an exact grid whatever the timer jitter.
+on the motion, so consumers see an exact grid whatever the timer jitter. On sim time
+(``use_sim_time``) a tick the timer skipped (the clock moved on by more than one period, as
+when a lockstep loop runs on without this publisher's consumer) skips its samples too, so
+that every stamp stays the sim time it is published at, on the same grid; on the wall clock
+every sample is published.
 
 Parameters (declared in ``params.PUBLISHER_PARAMETERS``; read-only: they shape the
 precomputed trajectory):
@@ -81,6 +85,7 @@ class SetpointPublisher(Node):
         self._count = 0
         self._t0_ns = None
         self._started = self._wait_for <= 0
+        self._follow_clock = bool(self.get_parameter('use_sim_time').value)
         self._pub = self.create_publisher(*endpoint(interface.SETPOINT))
         self._timer = self.create_timer(1.0 / self._rate_hz, self._tick)
         self.get_logger().info(
@@ -92,9 +97,21 @@ class SetpointPublisher(Node):
             if self._pub.get_subscription_count() < self._wait_for:
                 return
             self._started = True
+        rows = self._rows
         if self._t0_ns is None:
             self._t0_ns = self.get_clock().now().nanoseconds
-        rows = self._rows
+        elif self._follow_clock:
+            # the sample of the clock's instant: rcl skips the periods a late timer missed
+            k = round((self.get_clock().now().nanoseconds - self._t0_ns) * self._rate_hz
+                      / 1e9)
+            if k > self._count:
+                self._index += k - self._count
+                self._count = k
+                if self._index >= len(rows):
+                    if not self._loop:
+                        self._finish()
+                        return
+                    self._index %= len(rows)
         data = bytearray(rows[self._index].tobytes())
         ns = self._t0_ns + round(self._count * 1e9 / self._rate_hz)
         self._stamp.pack_into(data, self._stamp_at, ns // 1_000_000_000, ns % 1_000_000_000)
@@ -105,8 +122,11 @@ class SetpointPublisher(Node):
             if self._loop:
                 self._index = 0
             else:
-                self._timer.cancel()
-                self.get_logger().info(f'one pass published ({len(rows)} setpoints); idle')
+                self._finish()
+
+    def _finish(self) -> None:
+        self._timer.cancel()
+        self.get_logger().info(f'one pass published ({len(self._rows)} setpoints); idle')
 
 
 def main(args=None) -> int:
