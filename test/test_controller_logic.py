@@ -293,6 +293,7 @@ def test_absurd_inputs_are_refused_named_and_the_last_good_input_kept(which, fie
     assert c.counts[counter] == 1 and c.last_refused
     e = c.last_error
     assert e.field == field and needle in e.reason, (e.field, e.reason)
+    assert 'np.' not in e.reason, e.reason  # a plain number, not a numpy repr
     k = int(np.argmax(~np.isfinite(bad) | (np.abs(bad) > 1e-12)))
     assert e.leg == 'ABCDEF'[k] and e.value[k] == bad[k] or math.isnan(bad[k])
     # the last good input is still in use: the next good measurement gets the same command

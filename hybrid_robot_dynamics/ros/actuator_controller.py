@@ -71,6 +71,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -90,6 +91,10 @@ DIAGNOSTICS_MIN_INTERVAL_S = 0.02
 LOG_THROTTLE_S = 1.0
 MAX_JOINTS = 256
 """A JointState with more names than this is refused (bounded cost per message)."""
+MAX_MESSAGE_BYTES = 64 * 1024
+"""A JointState whose serialized form is longer than this is refused before it is decoded
+(256 joints with 64-character names and three arrays take about 25 KiB; decoding a 1e6-name
+message would hold the callback for seconds)."""
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -175,12 +180,13 @@ class ActuatorController(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, itf.DIAGNOSTICS.name,
                                                profile(itf.DIAGNOSTICS))
         self._msg = Float64MultiArray()
+        # raw: the length is checked before anything is decoded (a bounded callback)
         self._sub_ref = self.create_subscription(JointState, itf.ACTUATOR_STATES.name,
                                                  self._on_reference,
-                                                 profile(itf.ACTUATOR_STATES))
+                                                 profile(itf.ACTUATOR_STATES), raw=True)
         self._sub_meas = self.create_subscription(JointState, itf.JOINT_STATES.name,
                                                   self._on_measurement,
-                                                  profile(itf.JOINT_STATES))
+                                                  profile(itf.JOINT_STATES), raw=True)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_diagnostics_timer,
                                              clock=steady)
         self._watchdog = self.create_timer(0.01, self._on_watchdog, clock=steady)
@@ -193,32 +199,36 @@ class ActuatorController(Node):
 
     # -- inputs -------------------------------------------------------------------------------
 
-    def _read(self, msg: JointState, topic: str, effort: bool, what: str):
-        """(lambda, v, f) of an input message, or None after refusing it (counted under
-        ``what``, diagnosed)."""
+    def _read(self, raw: bytes, topic: str, effort: bool, what: str):
+        """(lambda, v, f, stamp ns) of a serialized input message, or None after refusing it
+        (counted under ``what``, diagnosed)."""
         try:
-            return actuator_values(msg, topic, effort=effort)
+            if len(raw) > MAX_MESSAGE_BYTES:
+                raise InputError(topic, f'{len(raw)} bytes', f'longer than '
+                                 f'{MAX_MESSAGE_BYTES} bytes (at most {MAX_JOINTS} joints)')
+            msg = deserialize_message(raw, JointState)
+            return (*actuator_values(msg, topic, effort=effort), _ns(msg.header.stamp))
         except HybridRobotError as err:
             self._core.refuse(err, what)
         except Exception as err:  # noqa: BLE001 - never die in a callback
-            self._core.refuse(InputError(topic, None, f'internal error: {err!r}'), what)
+            self._core.refuse(InputError(topic, None, f'not a JointState: {err!r}'), what)
         return None
 
     @runtime.guarded
-    def _on_reference(self, msg: JointState) -> None:
-        got = self._read(msg, itf.ACTUATOR_STATES.name, True, 'references')
+    def _on_reference(self, raw: bytes) -> None:
+        got = self._read(raw, itf.ACTUATOR_STATES.name, True, 'references')
         cmd = None
         if got is not None:
-            cmd = self._core.reference(*got, _ns(msg.header.stamp), time.monotonic())
+            cmd = self._core.reference(*got, time.monotonic())
         self._send(cmd)
 
     @runtime.guarded
-    def _on_measurement(self, msg: JointState) -> None:
-        got = self._read(msg, itf.JOINT_STATES.name, False, 'measurements')
+    def _on_measurement(self, raw: bytes) -> None:
+        got = self._read(raw, itf.JOINT_STATES.name, False, 'measurements')
         cmd = None
         if got is not None:
-            cmd = self._core.measurement(got[0], got[1], _ns(msg.header.stamp),
-                                         time.monotonic())
+            lam, v, _, stamp = got
+            cmd = self._core.measurement(lam, v, stamp, time.monotonic())
         self._send(cmd)
 
     def _send(self, cmd) -> None:

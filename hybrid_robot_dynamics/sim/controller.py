@@ -168,14 +168,14 @@ def check_inputs(gains: ControllerGains, topic: str, lam, v, f=None) -> None:
         if bad.any():
             k = _first(bad)
             raise InputError(f'{topic}.{name}', x.tolist(),
-                             f'actuator_{LEG_NAMES[k]}: {x[k]!r} is not finite',
+                             f'actuator_{LEG_NAMES[k]}: {float(x[k])!r} is not finite',
                              leg=LEG_NAMES[k])
         if bound is None:
             bad = (x < lo) | (x > hi)
             if bad.any():
                 k = _first(bad)
                 raise InputError(f'{topic}.{name}', x.tolist(),
-                                 f'actuator_{LEG_NAMES[k]}: {x[k]!r} m is outside the '
+                                 f'actuator_{LEG_NAMES[k]}: {float(x[k])!r} m is outside the '
                                  f'cylinder [{lo:.6g}, {hi:.6g}] m', leg=LEG_NAMES[k])
         else:
             bad = np.abs(x) > bound
@@ -183,7 +183,7 @@ def check_inputs(gains: ControllerGains, topic: str, lam, v, f=None) -> None:
                 k = _first(bad)
                 what = 'max_input_speed' if name == 'velocity' else 'the plausible force'
                 raise InputError(f'{topic}.{name}', x.tolist(),
-                                 f'actuator_{LEG_NAMES[k]}: {x[k]!r} {unit} is beyond '
+                                 f'actuator_{LEG_NAMES[k]}: {float(x[k])!r} {unit} is beyond '
                                  f'+-{bound:g} {unit} ({what})', leg=LEG_NAMES[k])
 
 
@@ -198,12 +198,12 @@ def check_command(gains: ControllerGains, cmd) -> np.ndarray:
     if bad.any():
         k = _first(bad)
         raise InputError(COMMAND_FIELD, c.tolist(), f'actuator_{LEG_NAMES[k]}: computed '
-                         f'{c[k]!r} is not finite', leg=LEG_NAMES[k])
+                         f'{float(c[k])!r} is not finite', leg=LEG_NAMES[k])
     bad = np.abs(c) > gains.command_bound
     if bad.any():
         k = _first(bad)
         raise InputError(COMMAND_FIELD, c.tolist(), f'actuator_{LEG_NAMES[k]}: computed '
-                         f'{c[k]!r} N is beyond +-{gains.command_bound[k]:g} N',
+                         f'{float(c[k])!r} N is beyond +-{gains.command_bound[k]:g} N',
                          leg=LEG_NAMES[k])
     return c
 
