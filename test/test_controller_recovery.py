@@ -194,6 +194,9 @@ def test_lockstep_loop_recovers_after_the_node_is_killed_and_restarted():
                 'max stroke error at the end (m)':
                     float(np.nanmax(err[-200:])) if np.isfinite(err[-200:]).any() else None,
                 'diagnostics at the end': final[-1][2] if final else None,
+                'peak stroke error since the return (m)':
+                    float(final[-1][3]['peak stroke error since the last return (m)'])
+                    if final else None,
                 'tracking reported': tracking[2],
             }
             print(figures)
@@ -221,6 +224,10 @@ def test_lockstep_loop_recovers_after_the_node_is_killed_and_restarted():
     assert figures['max command step after restart (N)'] <= 0.1 * kd * speed, figures
     assert figures['max |command| after restart (N)'] <= \
         figures['max |command| before kill (N)'] + kd * speed, figures
+    # the PD's stroke error on the way back (against the ramp's reference, the controller's
+    # own figure) stays at the millimetre scale, where the old controller's first command
+    # after the restart saw the whole 0.18 m
+    assert figures['peak stroke error since the return (m)'] <= 2e-3, figures
     # and after the ramp the robot tracks as before
     err_end = figures['max stroke error at the end (m)']
     assert err_end is not None and err_end <= 2 * figures['max stroke error before kill (m)'] \

@@ -351,6 +351,7 @@ class ActuatorController(Node):
             ('reference age (s)', f'{core.reference_age(now):.6g}'),
             ('measurement age (s)', f'{core.measurement_age(now):.6g}'),
             ('last max stroke error (m)', f'{core.stroke_error:.6g}'),
+            ('peak stroke error since the last return (m)', f'{core.return_peak_error:.6g}'),
             ('last rms feedback force (N)', f'{core.feedback_force:.6g}'),
             *((k, str(v)) for k, v in core.counts.items()),
             ('last refusal field', e.field if e else ''),

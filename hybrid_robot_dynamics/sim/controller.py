@@ -286,6 +286,7 @@ class Controller:
         self.command_refused = False  # the newest computed command was refused
         self.stroke_error = math.nan  # max |lambda_applied - lambda| of the last command
         self.feedback_force = math.nan  # rms of the PD part of the last command
+        self.return_peak_error = math.nan  # max |lambda_applied - lambda| since a return began
         self.stale_reason = ''
         self._ref: _Input | None = None
         self._meas: _Input | None = None
@@ -447,6 +448,7 @@ class Controller:
                 f_hold = self._applied[1] if self._applied is not None else ref.f
             self._ramp = _Ramp(lam_hold, f_hold, 0.0, meas.stamp_ns)
             self.counts['recoveries'] += 1
+            self.return_peak_error = 0.0
         lam_a, v_a, f_a = ref.lam, ref.v, ref.f
         kind = 'tracking'
         if self._ramp is not None:
@@ -514,6 +516,8 @@ class Controller:
                 self._applied = (np.array(lam_a, float), np.array(f_a, float))
         if lam_a is not None:
             self.stroke_error = float(np.max(np.abs(np.asarray(lam_a) - meas.lam)))
+            if kind in ('tracking', 'recovering') and not math.isnan(self.return_peak_error):
+                self.return_peak_error = max(self.return_peak_error, self.stroke_error)
         ff = f_a if (g.feedforward and f_a is not None) else 0.0
         self.feedback_force = float(np.sqrt(np.mean((force - ff) ** 2)))
         self._commanded = meas.stamp_ns
