@@ -360,3 +360,52 @@ def test_the_bounds_agree_with_the_table_and_the_plant():
     assert g.stroke_range == (MODEL.stroke_min, MODEL.stroke_max)
     assert spec('recovery_speed', CONTROLLER_PARAMETERS).unit == 'm/s'
     assert spec('max_input_speed', CONTROLLER_PARAMETERS).unit == 'm/s'
+
+
+def test_real_time_the_return_ramps_too():
+    """Real time (newest reference per measurement): references stop for longer than the
+    timeout, then come back 0.1 m away; the first command is the held one, the applied
+    stroke then moves to the live reference no faster than recovery_speed."""
+    g = probe(input_timeout_s=0.1, recovery_speed=0.1)
+    c = Controller(g)
+    zero = np.zeros(6)
+    held = np.full(6, 0.05)
+    c.reference(held, zero, zero, 0, 0.0)
+    assert c.measurement(zero, zero, 1 * MS, 0.001).kind == 'tracking'
+    assert c.measurement(zero, zero, 2 * MS, 0.5).kind == 'stale'
+    assert c.reference_state(0.5) == 'stale'
+    out, t, now = [], 2 * MS, 0.5
+    while True:
+        t += MS
+        now += 0.001
+        c.reference(held + 0.1, zero, zero, t, now)
+        cmd = c.measurement(zero, zero, t, now)
+        out.append(cmd.force[0])
+        if cmd.kind == 'tracking':
+            break
+        assert cmd.kind == 'recovering' and c.reference_state(now) == 'recovering'
+    out = np.array(out)
+    assert out[0] == pytest.approx(0.05, abs=1e-15)
+    assert out[-1] == pytest.approx(0.15, abs=1e-12)
+    assert np.max(np.diff(out)) <= 0.1 * 1e-3 + 1e-12
+    assert len(out) == pytest.approx(1.5 * 0.1 / 0.1 / 1e-3, abs=2)
+
+
+def test_after_zero_force_the_return_starts_at_the_measured_stroke():
+    """With on_stale zero (or hold_last) nothing held the pose: the return starts where the
+    robot is, so the first command has no stroke error to correct."""
+    for on_stale in ('zero', 'hold_last'):
+        g = probe(input_timeout_s=0.1, on_stale=on_stale)
+        c = Controller(g, lockstep=True)
+        zero = np.zeros(6)
+        c.reference(zero, zero, zero, 0, 0.0)
+        c.measurement(zero, zero, 0, 0.0)
+        fell = np.full(6, -0.2)  # the robot sank while nothing held it
+        stale = c.measurement(fell, zero, 1 * MS, 0.5)
+        assert stale.kind == 'stale'
+        if on_stale == 'zero':
+            np.testing.assert_array_equal(stale.force, 0.0)
+        c.reference(np.full(6, 0.1), zero, zero, 2 * MS, 0.501)
+        back = c.measurement(fell, zero, 2 * MS, 0.501)
+        assert back.kind == 'recovering', on_stale
+        np.testing.assert_allclose(back.force, 0.0, atol=1e-15)  # lambda_applied = lambda
