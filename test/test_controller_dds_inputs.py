@@ -66,8 +66,11 @@ class Controller:
     """The installed controller and the test's two input publishers."""
 
     def __init__(self, side, *ros_args):
+        # a long input_timeout_s: one reference serves the whole test (the stale reference is
+        # another test's subject, and a loaded machine must not make it one here)
         self.side = side
-        self.proc = rh.Process('actuator_controller', params=False, ros_args=ros_args)
+        self.proc = rh.Process('actuator_controller', params=False,
+                               ros_args=('-p', 'input_timeout_s:=60.0', *ros_args))
         self.ref = side.node.create_publisher(JointState, 'actuator_states', 10)
         self.meas = side.node.create_publisher(JointState, 'joint_states', 100)
         rh.wait_node(side, 'actuator_controller', self.proc)
@@ -98,6 +101,7 @@ class Controller:
         rc = self.proc.stop(sig)
         took = time.monotonic() - t0
         rh.assert_clean_exit(self.proc, rc)
+        assert 'internal error' not in ''.join(self.proc.output()), self.proc.output()[1]
         return took
 
 
@@ -233,12 +237,13 @@ def test_huge_messages_cost_a_bounded_callback_and_sigint_stays_prompt(side):
         _, kv = wait_diag(side, lambda st, kv: int(kv['measurements refused']) >= 1, d0,
                           'the huge messages refused')
         # SIGINT in the middle of the flood
+        stop.set()
+        th.join(timeout=5)
         for _ in range(3):
             ctl.meas.publish(huge)
         t_flood = ctl.close()
-        stop.set()
-        th.join(timeout=5)
     except BaseException:
+        stop.set()
         if ctl.proc.alive():
             ctl.proc.kill()
         raise

@@ -67,6 +67,27 @@ def test_lockstep_pairs_by_stamp_whichever_arrives_second():
     assert c.tick(0.5) is None  # nothing waits
 
 
+def test_lockstep_one_command_per_instant_while_the_robot_idles():
+    """Before its first command the simulated robot ticks its clock on its own: a state can
+    be older than the newest reference. It gets no command (the robot is already at the next
+    instant); the state of the reference's instant does, once: two commands for one instant
+    would each advance the robot a period, and the run would not repeat."""
+    c = Controller(gains(), lockstep=True)
+    assert c.measurement(LAM, V, 10 * MS, 0.0) is None
+    assert c.reference(LAM_REF, V_REF, F, 11 * MS, 0.001) is None  # ahead of the state
+    assert c.tick(0.002) is None
+    cmd = c.measurement(LAM, V, 11 * MS, 0.003)
+    assert cmd.stamp_ns == 11 * MS and c.counts['commands published'] == 1
+    assert c.reference(LAM_REF, V_REF, F, 12 * MS, 0.004) is None
+    assert c.measurement(LAM, V, 11 * MS, 0.005) is None  # the same state again: nothing
+    assert c.counts['commands published'] == 1
+    # a reference far ahead of every state can never pair: stale at once
+    c.measurement(LAM, V, 12 * MS, 0.006)
+    c.reference(LAM_REF, V_REF, F, 900 * MS, 0.007)
+    late = c.measurement(LAM, V, 13 * MS, 0.008)
+    assert late.kind == 'stale' and 'newer than the measurement' in c.stale_reason
+
+
 def pd_hold(lam_ref, f, lam, v):
     return law(lam_ref, np.zeros(6), f, lam, v)
 
@@ -409,3 +430,11 @@ def test_after_zero_force_the_return_starts_at_the_measured_stroke():
         back = c.measurement(fell, zero, 2 * MS, 0.501)
         assert back.kind == 'recovering', on_stale
         np.testing.assert_allclose(back.force, 0.0, atol=1e-15)  # lambda_applied = lambda
+
+
+def test_the_watchdog_before_the_first_reference_does_nothing():
+    c = Controller(gains(), lockstep=True)
+    assert c.tick(0.0) is None
+    c.measurement(LAM, V, 1 * MS, 0.0)
+    assert c.tick(10.0) is None  # a state waits, no reference yet: nothing to command
+    assert c.reference_state(10.0) == 'waiting' and not c.measurement_stale(0.0)

@@ -37,6 +37,7 @@ KILL_AFTER_S = 1.0
 while the robot holds, so that the restart finds the reference away from the held pose)."""
 GAINS = defaults(CONTROLLER_PARAMETERS)
 TIMEOUT_S = 1.0
+SETTLE_S = 1.0
 
 
 def _ns(m) -> int:
@@ -132,12 +133,14 @@ def test_lockstep_loop_recovers_after_the_node_is_killed_and_restarted():
             rh.wait_until(lambda: rec.count('actuator_states') > 0, 2 * rh.START_TIMEOUT_S,
                           'the first reference')
             t_ref0 = _ns(rec.since('actuator_states', 0)[1][0])
-            before = rate(rec, 'actuator_commands', WINDOW_S)
 
             def motion_time():
                 n = rec.count('joint_states')
                 m = rec.since('joint_states', max(0, n - 1))[1]
                 return (_ns(m[-1]) - t_ref0) * 1e-9 if m else 0.0
+            # the rate once the loop runs (its start waits for the robot's idle ticks)
+            rh.wait_until(lambda: motion_time() >= 0.1, 120.0, '0.1 s of the motion')
+            before = rate(rec, 'actuator_commands', WINDOW_S)
             rh.wait_until(lambda: motion_time() >= KILL_AFTER_S, 120.0,
                           f'{KILL_AFTER_S} s of the motion')
             c_kill = rec.count('actuator_commands')
@@ -161,6 +164,9 @@ def test_lockstep_loop_recovers_after_the_node_is_killed_and_restarted():
             outage = [st for st in rec.controller_status(d_kill)
                       if int(st[3]['stale commands']) > 0 and st[0] <= tracking[0]]
             after = rate(rec, 'actuator_commands', WINDOW_S)
+            # tracking settles at >= 10 /s (the gains' design): 1 s of motion later, measure
+            t_back = motion_time()
+            rh.wait_until(lambda: motion_time() >= t_back + SETTLE_S, 120.0, 'settling')
             final = rec.controller_status(max(0, rec.count('/diagnostics') - 20))
             # 4. what the robot and the commands did
             _, cmds = rec.since('actuator_commands', 0)
@@ -192,7 +198,7 @@ def test_lockstep_loop_recovers_after_the_node_is_killed_and_restarted():
                 'max reference speed (m/s)': float(ref_v.max()),
                 'max stroke error before kill (m)': float(np.nanmax(err[:js_kill])),
                 'max stroke error at the end (m)':
-                    float(np.nanmax(err[-200:])) if np.isfinite(err[-200:]).any() else None,
+                    float(np.nanmax(err[-100:])) if np.isfinite(err[-100:]).any() else None,
                 'diagnostics at the end': final[-1][2] if final else None,
                 'peak stroke error since the return (m)':
                     float(final[-1][3]['peak stroke error since the last return (m)'])
@@ -204,9 +210,15 @@ def test_lockstep_loop_recovers_after_the_node_is_killed_and_restarted():
             rcs = {k: p.stop(signal.SIGINT) for k, p in procs.items() if p.alive()}
         for k, rc in rcs.items():
             rh.assert_clean_exit(procs[k], rc)
-    # the loop's rate, before, during and after (ratios: the machine may be loaded)
-    assert during >= 0.5 * before, figures
-    assert after >= 0.5 * before, figures
+        assert 'internal error' not in ''.join(procs['ctl'].output()), \
+            procs['ctl'].output()[1]
+    # the loop's rate, before, during and after: the fault was about one command per
+    # input_timeout_s after the restart (13 /s against 104 before, at 0.1 s), so many per
+    # timeout; and the same order as before (a ratio with a margin: the other work on a
+    # shared machine changes between windows by a factor 2 or more)
+    for what, r in (('during', during), ('after', after)):
+        assert r >= 20.0 / TIMEOUT_S, (what, figures)
+        assert r >= 0.2 * before, (what, figures)
     # from the first stale command to tracking again, the diagnostics never said tracking:
     # stale while no reference paired, then recovering on the ramp
     said = [st[3]['reference state'] if 'reference state' in st[3] else st[2]
@@ -228,7 +240,8 @@ def test_lockstep_loop_recovers_after_the_node_is_killed_and_restarted():
     # own figure) stays at the millimetre scale, where the old controller's first command
     # after the restart saw the whole 0.18 m
     assert figures['peak stroke error since the return (m)'] <= 2e-3, figures
-    # and after the ramp the robot tracks as before
+    # and SETTLE_S after the ramp the robot tracks as before (the ramp's transient, 0.3 mm,
+    # decays at >= 10 /s: e^-10 of it is left)
     err_end = figures['max stroke error at the end (m)']
-    assert err_end is not None and err_end <= 2 * figures['max stroke error before kill (m)'] \
-        + 1e-4, figures
+    assert err_end is not None and err_end <= 10 * figures['max stroke error before kill (m)'] \
+        + 1e-5, figures

@@ -253,13 +253,16 @@ class Controller:
     Pairing:
 
     * ``lockstep`` false: one command per measurement, with the newest reference;
-    * ``lockstep`` true: one command per measurement, with the reference of the same stamp
-      (or a newer one), whichever arrives second; until it arrives the measurement waits.
+    * ``lockstep`` true: one command per measurement, with the reference of the same stamp,
+      whichever arrives second; until it arrives the measurement waits (a measurement older
+      than the newest reference gets no command: the robot has moved on, its state of the
+      reference's instant is on its way).
 
     The reference is *stale* for a measurement when none arrived for ``input_timeout_s``
-    (wall time), when (lockstep) the newest reference is more than ``input_timeout_s`` of
-    stamp time older than the measurement (a stream that fell behind the loop can never pair
-    again), or when (lockstep) a measurement waited ``input_timeout_s`` for its reference.
+    (wall time), when (lockstep) the newest reference's stamp is more than
+    ``input_timeout_s`` away from the measurement's (a stream that fell behind the loop, or
+    runs ahead of it, can never pair again), or when (lockstep) a measurement waited
+    ``input_timeout_s`` for its reference.
     A stale measurement gets the ``on_stale`` command at once, so the loop keeps its rate.
 
     The return: the first fresh command after stale ones starts a ramp from the held pose
@@ -349,7 +352,7 @@ class Controller:
     def tick(self, now: float) -> Command | None:
         """The watchdog (call it often, e.g. every 10 ms): in lockstep, a measurement that
         waited ``input_timeout_s`` for its reference gets the ``on_stale`` command."""
-        if not self.lockstep or not self._pending():
+        if not self.lockstep or self._ref is None or not self._pending():
             return None
         reason = self._stale_now(now)
         if not reason and now - self._meas.wall > self.gains.input_timeout_s:
@@ -423,9 +426,9 @@ class Controller:
         if reason or not self.lockstep or self._meas is None:
             return reason
         lag = (self._meas.stamp_ns - self._ref.stamp_ns) * 1e-9
-        if lag > self.gains.input_timeout_s:
-            return (f'the newest actuator_states is {lag:.6g} s (stamp time) older than the '
-                    f'measurement')
+        if abs(lag) > self.gains.input_timeout_s:
+            return (f'the newest actuator_states is {abs(lag):.6g} s (stamp time) '
+                    f'{"older" if lag > 0 else "newer"} than the measurement')
         return ''
 
     def _pair(self, now: float) -> Command | None:
@@ -434,9 +437,9 @@ class Controller:
         reason = self._stale_now(now)
         if reason:
             return self._stale(reason)
-        if self._ref.stamp_ns >= self._meas.stamp_ns:
+        if self._ref.stamp_ns == self._meas.stamp_ns:
             return self._fresh()
-        return None  # the reference of this instant is still on its way
+        return None  # the reference (or the state) of this instant is still on its way
 
     def _fresh(self) -> Command | None:
         g, ref, meas = self.gains, self._ref, self._meas
