@@ -1,4 +1,4 @@
-"""The frozen robot model: validated parameters plus every derived constant.
+"""The frozen robot model: a validated parameter set and the geometry derived from it.
 
 A :class:`RobotModel` is built once from a complete, validated parameter set
 (:func:`build_model`) and never changes; a parameter change builds a new model and the caller
@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping, NamedTuple
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -52,12 +52,10 @@ class RobotModel:
     checked (kind ``'stroke_min'``, ``'stroke_max'``, ``'max_speed'``, ``'max_force'``; legs
     0..5 within each).
 
-    ``kernel``: the constants of the dynamics' per-leg kernel and assembly
-    (:class:`KernelConstants`), computed here once so that the frozen model never changes.
-
-    Leg inertia: cylinder and piston share the leg's rotation, so their *central* inertias are
-    summed in the leg frame [u, n, u x n]: ``leg_inertia_unw`` = (axial, about n, about u x n).
-    ``cross_inertia_z`` is J1 about z (the only axis the cross turns about).
+    Inertia: ``m1``, ``m2``, ``m3`` (cross, cylinder, piston), ``mp_lower``, ``mp_upper``
+    (platforms), ``platform_inertia`` (the upper platform's diagonal about H); the rest as
+    given in ``parameters``. The model holds no algorithm's constants: each algorithm derives
+    (and caches) its own from these fields (e.g. :mod:`.dynamics.kernel`).
     """
 
     parameters: Mapping[str, Any] = field(repr=False)
@@ -76,23 +74,17 @@ class RobotModel:
     m3: float
     mp_lower: float
     mp_upper: float
-    cross_inertia_z: float
-    leg_inertia_unw: tuple[float, float, float]
     platform_inertia: tuple[float, float, float]
     gravity: tuple[float, float, float]
     base_offsets: np.ndarray = field(repr=False)
     platform_offsets: np.ndarray = field(repr=False)
-    base_offsets_list: tuple = field(repr=False, default=())
-    platform_offsets_list: tuple = field(repr=False, default=())
     first_axes: np.ndarray = field(repr=False, default=None)
-    first_axes_list: tuple = field(repr=False, default=())
     lower_yaw_free: bool = True
     stroke_limits: np.ndarray = field(repr=False, default=None)
     speed_limits: np.ndarray = field(repr=False, default=None)
     force_limits: np.ndarray = field(repr=False, default=None)
     min_singular_value_limit: float = 0.0
     limit_bounds: tuple = field(repr=False, default=())
-    kernel: 'KernelConstants' = field(repr=False, default=None)
 
     @property
     def stroke_min(self) -> float:
@@ -107,66 +99,6 @@ class RobotModel:
     def with_overrides(self, overrides: Mapping[str, Any]) -> 'RobotModel':
         """A new model: these parameters plus ``overrides`` (validated whole)."""
         return build_model(overrides, base=self.parameters)
-
-
-class KernelConstants(NamedTuple):
-    """Derived constants of the inverse-dynamics assembly (:mod:`.dynamics`), in the forms its
-    one-sample path (Python floats) and its batch path (numpy columns) take.
-
-    ``leg``: (m1, m2, m3, axial, transverse n, transverse u x n inertia of a leg, J1 about its
-    first axis, gx, gy, gz, l2 / 2, l3 / 2), in the order the per-leg kernel unpacks them.
-    ``lower_float``: per lower leg (cx, cy, axis) with c = S4 offset - S1 (G = 0) and axis
-    None (the base-frame z) or the leg's first U-joint axis (kx, ky, kz);
-    ``upper_float``: per upper leg (px, py, bx, by, axis), p its S4 offset in the platform
-    frame, b its S1 offset from G. ``lower_array`` / ``upper_array``: the same as (3, 1)
-    columns, the axis None when all three are z, else three (3, 1) columns.
-    ``lower_arms``: (px, py) of S4 - G per lower leg; ``upper_arms``: (bx, by) of S1 - G per
-    upper leg (the lever arms of a yaw of the lower platform). ``platform_mass``: lower plus
-    upper platform mass; ``inv_r2``: 1 / r^2, the scale of the rotation block's Gram matrix.
-    """
-
-    leg: tuple
-    lower_float: tuple
-    upper_float: tuple
-    lower_array: tuple
-    upper_array: tuple
-    lower_arms: tuple
-    upper_arms: tuple
-    platform_mass: float
-    inv_r2: float
-
-
-def _kernel_constants(p, m1, m2, m3, leg_unw, gravity, l2, l3, r, base_off, plat_off,
-                      axes) -> KernelConstants:
-    axis_list = [None if tuple(a) == (0.0, 0.0, 1.0) else tuple(a) for a in axes.tolist()]
-    b = base_off.tolist()
-    q = plat_off.tolist()
-    lower_float = tuple((q[j][0] - b[j][0], q[j][1] - b[j][1], axis_list[j]) for j in range(3))
-    upper_float = tuple((q[j][0], q[j][1], b[j][0], b[j][1], axis_list[j])
-                        for j in range(3, 6))
-
-    def column(values):
-        c = np.array(values, dtype=float).reshape(3, 1)
-        c.setflags(write=False)
-        return c
-
-    def group_axis(legs):
-        if all(axis_list[j] is None for j in legs):
-            return None
-        return tuple(column([axes[j, i] for j in legs]) for i in range(3))
-
-    lower_array = (column([c[0] for c in lower_float]), column([c[1] for c in lower_float]),
-                   group_axis(range(3)))
-    upper_array = tuple(column([c[i] for c in upper_float]) for i in range(4)) + (
-        group_axis(range(3, 6)),)
-    return KernelConstants(
-        leg=(m1, m2, m3, leg_unw[0], leg_unw[1], leg_unw[2], p['inertia.cross_diagonal'][2],
-             gravity[0], gravity[1], gravity[2], l2 / 2, l3 / 2),
-        lower_float=lower_float, upper_float=upper_float, lower_array=lower_array,
-        upper_array=upper_array, lower_arms=tuple((q[j][0], q[j][1]) for j in range(3)),
-        upper_arms=tuple((b[j][0], b[j][1]) for j in range(3, 6)),
-        platform_mass=p['inertia.lower_platform_mass'] + p['inertia.upper_platform_mass'],
-        inv_r2=1.0 / (r * r))
 
 
 def _limit_bounds(stroke, speed, force) -> tuple:
@@ -220,6 +152,25 @@ def build_model(overrides: Mapping[str, Any] | None = None,
     extra = [n for n in p if n not in _params.MODEL_PARAMETER_NAMES]
     if extra:
         raise ParameterError(extra[0], p[extra[0]], 'not a model parameter')
+    geometry = _geometry(p)
+    _check_inertia(p)
+    stroke, speed, force = _limits(p)
+    frozen = MappingProxyType({n: tuple(v) if isinstance(v, list) else v for n, v in p.items()})
+    return RobotModel(
+        parameters=frozen, **geometry, m1=p['inertia.cross_mass'],
+        m2=p['inertia.cylinder_mass'], m3=p['inertia.piston_mass'],
+        mp_lower=p['inertia.lower_platform_mass'], mp_upper=p['inertia.upper_platform_mass'],
+        platform_inertia=tuple(p['inertia.upper_platform_diagonal']),
+        gravity=tuple(p['gravity']), first_axes=_first_axes(p['geometry.lower_first_axis']),
+        lower_yaw_free=p['geometry.lower_first_axis'] == 'vertical', stroke_limits=stroke,
+        speed_limits=speed, force_limits=force,
+        min_singular_value_limit=p['limits.min_singular_value'],
+        limit_bounds=_limit_bounds(stroke, speed, force))
+
+
+def _geometry(p: Mapping[str, Any]) -> dict[str, Any]:
+    """The geometry's fields of the model: the given lengths, the derived constants and the
+    joints' offsets; the home pose must keep every piston inside its cylinder."""
     R = p['geometry.base_radius']
     r = p['geometry.platform_radius']
     h = p['geometry.module_height']
@@ -236,24 +187,43 @@ def build_model(overrides: Mapping[str, Any] | None = None,
     if l1 > l2:
         raise ParameterError('geometry.cylinder_length', l2, f'shorter than l1 = L0 - l3 = '
                              f'{l1:.6g} m: the piston would leave its cylinder at home')
+    base_off = np.zeros((6, 3))
+    plat_off = np.zeros((6, 3))
+    for k, a in enumerate(AZIMUTHS):
+        base_off[k] = (R * math.cos(a), R * math.sin(a), 0.0)
+        plat_off[k] = (r * math.cos(a + nu), r * math.sin(a + nu), 0.0)
+    base_off.setflags(write=False)
+    plat_off.setflags(write=False)
+    return dict(R=R, r=r, h=h, nu=nu, l2=l2, l3=l3, delta=delta, beta=beta, L0=L0, l1=l1,
+                base_offsets=base_off, platform_offsets=plat_off)
+
+
+def _check_inertia(p: Mapping[str, Any]) -> None:
+    """Every body's inertia one that a body can have (see :func:`_central_diagonal`)."""
     ref = p['inertia.reference']
-    m2 = p['inertia.cylinder_mass']
-    m3 = p['inertia.piston_mass']
     for name in ('inertia.cross_diagonal', 'inertia.cylinder_diagonal',
                  'inertia.piston_diagonal', 'inertia.upper_platform_diagonal'):
         _check_triangle(name, p[name], p[name])
     # cylinder frame [u, n, w]: axial index 0; piston frame [n, w, u]: axial index 2
-    cyl = _central_diagonal('inertia.cylinder_diagonal', p['inertia.cylinder_diagonal'], m2,
-                            l2 / 2, (1, 2), ref)
-    pis = _central_diagonal('inertia.piston_diagonal', p['inertia.piston_diagonal'], m3,
-                            l3 / 2, (0, 1), ref)
-    leg_unw = (cyl[0] + pis[2], cyl[1] + pis[0], cyl[2] + pis[1])
-    axis_kind = p['geometry.lower_first_axis']
+    _central_diagonal('inertia.cylinder_diagonal', p['inertia.cylinder_diagonal'],
+                      p['inertia.cylinder_mass'], p['geometry.cylinder_length'] / 2, (1, 2), ref)
+    _central_diagonal('inertia.piston_diagonal', p['inertia.piston_diagonal'],
+                      p['inertia.piston_mass'], p['geometry.piston_length'] / 2, (0, 1), ref)
+
+
+def _first_axes(kind: str) -> np.ndarray:
+    """(6, 3) unit first axes of the legs' base U joints: z, or tangential for legs A-C."""
     axes = np.zeros((6, 3))
     axes[:, 2] = 1.0
-    if axis_kind == 'tangential':
+    if kind == 'tangential':
         for k, a in enumerate(AZIMUTHS[:3]):
             axes[k] = (-math.sin(a), math.cos(a), 0.0)
+    axes.setflags(write=False)
+    return axes
+
+
+def _limits(p: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """stroke (6, 2), speed (6,), force (6,) limits per leg, +-inf where disabled (0)."""
     stroke = np.empty((6, 2))
     stroke[:, 0] = _per_leg(p, 'limits.stroke_min')
     stroke[:, 1] = _per_leg(p, 'limits.stroke_max')
@@ -271,32 +241,9 @@ def build_model(overrides: Mapping[str, Any] | None = None,
     force = _per_leg(p, 'limits.max_force')
     speed[speed == 0.0] = math.inf
     force[force == 0.0] = math.inf
-    for arr in (axes, stroke, speed, force):
+    for arr in (stroke, speed, force):
         arr.setflags(write=False)
-    base_off = np.zeros((6, 3))
-    plat_off = np.zeros((6, 3))
-    for k, a in enumerate(AZIMUTHS):
-        base_off[k] = (R * math.cos(a), R * math.sin(a), 0.0)
-        plat_off[k] = (r * math.cos(a + nu), r * math.sin(a + nu), 0.0)
-    base_off.setflags(write=False)
-    plat_off.setflags(write=False)
-    frozen = MappingProxyType({n: tuple(v) if isinstance(v, list) else v for n, v in p.items()})
-    gravity = tuple(p['gravity'])
-    kernel = _kernel_constants(p, p['inertia.cross_mass'], m2, m3, leg_unw, gravity, l2, l3, r,
-                               base_off, plat_off, axes)
-    return RobotModel(
-        parameters=frozen, R=R, r=r, h=h, nu=nu, l2=l2, l3=l3, delta=delta, beta=beta,
-        L0=L0, l1=l1, m1=p['inertia.cross_mass'], m2=m2, m3=m3,
-        mp_lower=p['inertia.lower_platform_mass'], mp_upper=p['inertia.upper_platform_mass'],
-        cross_inertia_z=p['inertia.cross_diagonal'][2], leg_inertia_unw=leg_unw,
-        platform_inertia=tuple(p['inertia.upper_platform_diagonal']),
-        gravity=gravity, base_offsets=base_off, platform_offsets=plat_off,
-        base_offsets_list=tuple(map(tuple, base_off.tolist())),
-        platform_offsets_list=tuple(map(tuple, plat_off.tolist())),
-        first_axes=axes, first_axes_list=tuple(map(tuple, axes.tolist())),
-        lower_yaw_free=axis_kind == 'vertical', stroke_limits=stroke, speed_limits=speed,
-        force_limits=force, min_singular_value_limit=p['limits.min_singular_value'],
-        limit_bounds=_limit_bounds(stroke, speed, force), kernel=kernel)
+    return stroke, speed, force
 
 
 def _per_leg(p: Mapping[str, Any], name: str) -> np.ndarray:

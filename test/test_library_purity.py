@@ -14,6 +14,21 @@ LIBRARY_MODULES = ('params', 'model', 'errors', 'kinematics', 'dynamics', 'traje
 ROS_IMPORT = re.compile(r'^\s*(import\s+rclpy\b|from\s+rclpy\b)', re.MULTILINE)
 
 
+def _source(module: str) -> pathlib.Path:
+    """A library module's source, or its package's ``__init__``; a package's other modules are
+    checked as well (:func:`_package_sources`)."""
+    path = PKG / f'{module}.py'
+    return path if path.is_file() else PKG / module / '__init__.py'
+
+
+def _package_sources(modules) -> list[pathlib.Path]:
+    out = []
+    for m in modules:
+        if (PKG / m).is_dir():
+            out.extend(sorted((PKG / m).glob('*.py')))
+    return out
+
+
 def test_importing_the_library_does_not_import_rclpy():
     imports = '; '.join(['import hybrid_robot_dynamics']
                         + [f'import hybrid_robot_dynamics.{m}' for m in LIBRARY_MODULES])
@@ -32,9 +47,16 @@ def test_importing_the_library_does_not_import_rclpy():
 
 @pytest.mark.parametrize('module', ('__init__',) + LIBRARY_MODULES)
 def test_library_sources_do_not_import_rclpy(module):
-    text = (PKG / f'{module}.py').read_text(encoding='utf-8')
+    text = _source(module).read_text(encoding='utf-8')
     assert not ROS_IMPORT.search(text), f'{module}.py imports rclpy'
     assert 'importlib' not in text or 'rclpy' not in text, f'{module}.py may load rclpy'
+
+
+@pytest.mark.parametrize('path', _package_sources(LIBRARY_MODULES), ids=lambda p: p.name)
+def test_library_package_sources_import_neither_rclpy_nor_mujoco(path):
+    text = path.read_text(encoding='utf-8')
+    assert not ROS_IMPORT.search(text), f'{path} imports rclpy'
+    assert not MUJOCO_IMPORT.search(text), f'{path} imports mujoco'
 
 
 CORE_MODULES = LIBRARY_MODULES + ('limits', 'interface')
@@ -60,7 +82,7 @@ def test_the_core_library_and_the_cli_never_import_mujoco():
 
 @pytest.mark.parametrize('module', ('__init__',) + CORE_MODULES)
 def test_core_sources_do_not_import_mujoco(module):
-    text = (PKG / f'{module}.py').read_text(encoding='utf-8')
+    text = _source(module).read_text(encoding='utf-8')
     assert not MUJOCO_IMPORT.search(text), f'{module}.py imports mujoco'
     assert 'importlib' not in text or 'mujoco' not in text, f'{module}.py may load mujoco'
 
