@@ -24,6 +24,8 @@
       lower_platform_mass: 5.0      # kg
       upper_platform_mass: 5.0      # kg
       upper_platform_diagonal: [0.6, 0.6, 1.2] # Jp about H in the platform frame, kg m^2
+      upper_platform_products: [0.0, 0.0, 0.0] # [Jxy, Jxz, Jyz] about H (tensor entries), kg m^2
+      upper_platform_com: [0.0, 0.0, 0.0]      # mass centre relative to H, platform frame, m
     gravity: [0.0, 0.0, -9.81]      # m/s^2, base frame
     limits:                         # one value shared by all legs, or six (A..F)
       stroke_min: [0.0]             # m; 0: no bound beyond the cylinder

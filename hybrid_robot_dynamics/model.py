@@ -53,9 +53,12 @@ class RobotModel:
     0..5 within each).
 
     Inertia: ``m1``, ``m2``, ``m3`` (cross, cylinder, piston), ``mp_lower``, ``mp_upper``
-    (platforms), ``platform_inertia`` (the upper platform's diagonal about H); the rest as
-    given in ``parameters``. The model holds no algorithm's constants: each algorithm derives
-    (and caches) its own from these fields (e.g. :mod:`.dynamics.kernel`).
+    (platforms, the upper one with its payload); the upper platform's tensor about H in its
+    frame, ``platform_inertia`` (diagonal Jxx, Jyy, Jzz) and ``platform_products`` (Jxy, Jxz,
+    Jyz; tensor entries), whole as :attr:`upper_platform_tensor`; ``platform_com``, its mass
+    centre relative to H in its frame; the rest as given in ``parameters``. The model holds
+    no algorithm's constants: each algorithm derives (and caches) its own from these fields
+    (e.g. :mod:`.dynamics.kernel`).
     """
 
     parameters: Mapping[str, Any] = field(repr=False)
@@ -75,6 +78,8 @@ class RobotModel:
     mp_lower: float
     mp_upper: float
     platform_inertia: tuple[float, float, float]
+    platform_products: tuple[float, float, float]
+    platform_com: tuple[float, float, float]
     gravity: tuple[float, float, float]
     base_offsets: np.ndarray = field(repr=False)
     platform_offsets: np.ndarray = field(repr=False)
@@ -95,6 +100,13 @@ class RobotModel:
     def stroke_max(self) -> float:
         """Largest actuator displacement: the piston's inner end at the cylinder's far end."""
         return self.l2 - self.l1
+
+    @property
+    def upper_platform_tensor(self) -> np.ndarray:
+        """The upper platform's (with payload) inertia tensor about H in its frame, (3, 3)
+        kg m^2: :attr:`platform_inertia` on the diagonal, :attr:`platform_products` off it."""
+        (xx, yy, zz), (xy, xz, yz) = self.platform_inertia, self.platform_products
+        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> 'RobotModel':
         """A new model: these parameters plus ``overrides`` (validated whole)."""
@@ -161,6 +173,8 @@ def build_model(overrides: Mapping[str, Any] | None = None,
         m2=p['inertia.cylinder_mass'], m3=p['inertia.piston_mass'],
         mp_lower=p['inertia.lower_platform_mass'], mp_upper=p['inertia.upper_platform_mass'],
         platform_inertia=tuple(p['inertia.upper_platform_diagonal']),
+        platform_products=tuple(p['inertia.upper_platform_products']),
+        platform_com=tuple(p['inertia.upper_platform_com']),
         gravity=tuple(p['gravity']), first_axes=_first_axes(p['geometry.lower_first_axis']),
         lower_yaw_free=p['geometry.lower_first_axis'] == 'vertical', stroke_limits=stroke,
         speed_limits=speed, force_limits=force,
@@ -202,13 +216,46 @@ def _check_inertia(p: Mapping[str, Any]) -> None:
     """Every body's inertia one that a body can have (see :func:`_central_diagonal`)."""
     ref = p['inertia.reference']
     for name in ('inertia.cross_diagonal', 'inertia.cylinder_diagonal',
-                 'inertia.piston_diagonal', 'inertia.upper_platform_diagonal'):
+                 'inertia.piston_diagonal'):
         _check_triangle(name, p[name], p[name])
     # cylinder frame [u, n, w]: axial index 0; piston frame [n, w, u]: axial index 2
     _central_diagonal('inertia.cylinder_diagonal', p['inertia.cylinder_diagonal'],
                       p['inertia.cylinder_mass'], p['geometry.cylinder_length'] / 2, (1, 2), ref)
     _central_diagonal('inertia.piston_diagonal', p['inertia.piston_diagonal'],
                       p['inertia.piston_mass'], p['geometry.piston_length'] / 2, (0, 1), ref)
+    _check_upper_platform(p)
+
+
+_UPPER_PLATFORM = ('inertia.upper_platform_diagonal', 'inertia.upper_platform_products',
+                   'inertia.upper_platform_com', 'inertia.upper_platform_mass')
+
+
+def _check_upper_platform(p: Mapping[str, Any]) -> None:
+    """The upper platform's tensor about its mass centre, J_c = J_H - m (|c|^2 I - c c^T),
+    must be one a body can have: positive semidefinite, its principal moments satisfying the
+    triangle inequality (to 1e-12 of the tensors' size). A refusal names the parameter that
+    takes it outside (the mass centre if it is off H, else the products if any, else the
+    diagonal) and quotes all four."""
+    (xx, yy, zz), (xy, xz, yz) = p[_UPPER_PLATFORM[0]], p[_UPPER_PLATFORM[1]]
+    c = np.array(p['inertia.upper_platform_com'], dtype=float)
+    m = p['inertia.upper_platform_mass']
+    shift = m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+    J_H = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    moments = np.linalg.eigvalsh(J_H - shift)
+    tol = 1e-12 * max(float(np.abs(J_H).max()), float(np.abs(shift).max()))
+    why = None
+    if moments[0] < -tol:
+        why = 'one of them negative'
+    elif moments[2] > moments[0] + moments[1] + tol:
+        why = 'breaking the triangle inequality (the largest exceeds the sum of the others)'
+    if why is None:
+        return
+    name = (_UPPER_PLATFORM[2] if c.any() else _UPPER_PLATFORM[1]
+            if any(p[_UPPER_PLATFORM[1]]) else _UPPER_PLATFORM[0])
+    given = ', '.join(f'{n} = {p[n]!r}' for n in _UPPER_PLATFORM)
+    raise ParameterError(name, p[name], 'no body has this upper platform: about its mass '
+                         f'centre the inertia tensor has principal moments '
+                         f'{[float(f"{v:.6g}") for v in moments]}, {why} ({given})')
 
 
 def _first_axes(kind: str) -> np.ndarray:

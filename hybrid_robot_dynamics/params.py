@@ -119,9 +119,18 @@ MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('inertia.lower_platform_mass', DOUBLE, 5.0, 'kg',
               'mass of the lower (translating) platform, centred at G', low=0.0),
     ParamSpec('inertia.upper_platform_mass', DOUBLE, 5.0, 'kg',
-              'mass of the upper (rotating) platform, centred at H', low=0.0),
+              'mass of the upper (rotating) platform with its payload; its mass centre is '
+              'inertia.upper_platform_com', low=0.0),
     ParamSpec('inertia.upper_platform_diagonal', DOUBLE_ARRAY, [0.6, 0.6, 1.2], 'kg m^2',
-              'Jp: upper-platform inertia about H in the platform frame', low=0.0, length=3),
+              'Jp: diagonal [Jxx, Jyy, Jzz] of the upper platform\'s (with payload) inertia '
+              'tensor about H in the platform frame', low=0.0, length=3),
+    ParamSpec('inertia.upper_platform_products', DOUBLE_ARRAY, [0.0, 0.0, 0.0], 'kg m^2',
+              'off-diagonal entries [Jxy, Jxz, Jyz] of the same tensor about H (tensor entries: '
+              'a point mass m at (x, y, z) adds Jxy = -m x y); with the diagonal and the mass '
+              'centre, the tensor about the mass centre must be one a body can have', length=3),
+    ParamSpec('inertia.upper_platform_com', DOUBLE_ARRAY, [0.0, 0.0, 0.0], 'm',
+              'mass centre of the upper platform with its payload, relative to H, in the '
+              'platform frame', length=3),
     ParamSpec('gravity', DOUBLE_ARRAY, [0.0, 0.0, -9.81], 'm/s^2',
               'gravitational acceleration in the base frame', length=3),
     ParamSpec('limits.stroke_min', DOUBLE_ARRAY, [0.0], 'm',

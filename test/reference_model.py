@@ -31,8 +31,10 @@ Conventions (restated here in my own words):
 * cylinder mass centre S1 + (l2/2) u, piston mass centre S4 - (l3/2) u, the piston's inner
   end S3 = S4 - l3 u; 'joint' reading: the given cylinder/piston tensors are about S1/S3,
   'com' reading: they are central; the cross is a point mass at S1 with its tensor about S1;
-* lower platform: mass at G, never rotates; upper platform: mass at H, tensor about H in the
-  platform frame.
+* lower platform: mass at G, never rotates; upper platform (with its payload): mass centre
+  at H + Q c (c given in the platform frame), tensor about H in the platform frame given by
+  its diagonal and its products of inertia as tensor entries (Jxy = -sum m x y), shifted here
+  to the mass centre by the parallel-axis rule before any use.
 """
 
 from __future__ import annotations
@@ -75,6 +77,13 @@ class RefRobot:
     mp_lower: float = 5.0
     mp_upper: float = 5.0
     Jp: tuple = (0.6, 0.6, 1.2)
+    # the upper platform's products of inertia about H (Jxy, Jxz, Jyz) and its mass centre
+    # relative to H, both in the platform frame
+    Jp_products: tuple = (0.0, 0.0, 0.0)
+    com: tuple = (0.0, 0.0, 0.0)
+    # extra point masses fixed to the upper platform: ((mass, (x, y, z) from H, platform
+    # frame), ...), each a body of its own (a payload written as separate bodies)
+    payload_points: tuple = ()
     gravity: tuple = (0.0, 0.0, -9.81)
     # first axis of the lower legs' base U joints: 'vertical' (z) or 'tangential'
     # (-sin a, cos a, 0); the upper legs' first axis is always the lower platform's z
@@ -95,6 +104,7 @@ PARAMETER_FIELDS = {
     'inertia.piston_diagonal': 'J3', 'inertia.lower_platform_mass': 'mp_lower',
     'inertia.upper_platform_mass': 'mp_upper', 'inertia.upper_platform_diagonal': 'Jp',
     'gravity': 'gravity', 'geometry.lower_first_axis': 'lower_first_axis',
+    'inertia.upper_platform_products': 'Jp_products', 'inertia.upper_platform_com': 'com',
 }
 
 
@@ -249,6 +259,12 @@ def _shift_to_centre(J_about_point, mass, c_body):
     return J_about_point - mass * ((c @ c) * np.eye(3) - np.outer(c, c))
 
 
+def upper_platform_tensor_about_h(robot: RefRobot) -> np.ndarray:
+    """The upper platform's full tensor about H in its frame (diagonal plus products)."""
+    (xx, yy, zz), (xy, xz, yz) = robot.Jp, robot.Jp_products
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]], dtype=float)
+
+
 def body_tensors(robot: RefRobot):
     """Central inertia tensors in the body frames: cross, cylinder, piston, upper platform."""
     J2 = np.diag(robot.J2)
@@ -260,7 +276,8 @@ def body_tensors(robot: RefRobot):
         J3 = _shift_to_centre(J3, robot.m3, (0.0, 0.0, robot.l3 / 2))
     elif robot.reference != 'com':
         raise ValueError(robot.reference)
-    return np.diag(robot.J1), J2, J3, np.diag(robot.Jp)
+    Jp = _shift_to_centre(upper_platform_tensor_about_h(robot), robot.mp_upper, robot.com)
+    return np.diag(robot.J1), J2, J3, Jp
 
 
 @dataclass
@@ -281,7 +298,11 @@ def bodies(robot: RefRobot, x, psi: float = 0.0) -> list[Body]:
     J1, J2, J3, Jp = body_tensors(robot)
     S1, S4 = joint_points(robot, x, psi)
     out = [Body('lower_platform', robot.mp_lower, G, rot_z(psi), np.zeros((3, 3))),
-           Body('upper_platform', robot.mp_upper, H, Q, Jp)]
+           Body('upper_platform', robot.mp_upper, H + Q @ np.asarray(robot.com, dtype=float), Q,
+                Jp)]
+    for i, (mass, at) in enumerate(robot.payload_points):
+        out.append(Body(f'payload_{i}', mass, H + Q @ np.asarray(at, dtype=float), Q,
+                        np.zeros((3, 3))))
     for k in range(6):
         u = unit(S4[k] - S1[k])
         ka = first_axis(robot, k)
@@ -554,7 +575,10 @@ def statics_newton_euler(robot: RefRobot, x) -> StaticsResult:
     if robot.lower_first_axis == 'vertical':
         lock_col = react_moment(None, LP, EZ)
     load(LP, G, robot.mp_lower * g)
-    load(UP, H, robot.mp_upper * g)
+    Q = orientation(x[3:])
+    load(UP, H + Q @ np.asarray(robot.com, dtype=float), robot.mp_upper * g)
+    for mass, at in robot.payload_points:
+        load(UP, H + Q @ np.asarray(at, dtype=float), mass * g)
 
     A = np.zeros((6 * nb, len(cols)))
     for j, pairs in enumerate(cols):
@@ -645,3 +669,23 @@ CASES = {
     'tangential': {'geometry.lower_first_axis': 'tangential', 'inertia.cross_mass': 0.4,
                    'inertia.cross_diagonal': [0.02, 0.03, 0.04]},
 }
+
+
+def payload_parameters(mass, com, central_diagonal, rotation_vector) -> dict:
+    """Package parameters of an upper platform (with payload) built as a body: its central
+    tensor R diag(central_diagonal) R^T (R a rotation by ``rotation_vector``) moved to H by the
+    parallel-axis rule, so every such set is physically consistent."""
+    R = rotation_vector_matrix(rotation_vector)
+    c = np.asarray(com, dtype=float)
+    J_H = R @ np.diag(central_diagonal) @ R.T + mass * ((c @ c) * np.eye(3) - np.outer(c, c))
+    return {'inertia.upper_platform_mass': float(mass),
+            'inertia.upper_platform_com': [float(v) for v in c],
+            'inertia.upper_platform_diagonal': [float(J_H[i, i]) for i in range(3)],
+            'inertia.upper_platform_products': [float(J_H[0, 1]), float(J_H[0, 2]),
+                                                float(J_H[1, 2])]}
+
+
+# a payload off H with a full tensor (products of inertia), on legs with crosses
+PAYLOAD = payload_parameters(6.5, (0.04, -0.03, 0.06), (0.5, 0.7, 1.1), (0.3, -0.2, 0.5))
+CASES['payload'] = {**PAYLOAD, 'inertia.cross_mass': 0.4,
+                    'inertia.cross_diagonal': [0.02, 0.03, 0.04]}

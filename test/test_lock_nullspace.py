@@ -52,7 +52,7 @@ from hybrid_robot_dynamics import kinematics as kin
 from hybrid_robot_dynamics import trajectories as traj
 
 SCENARIOS = ('general', 'vertical_yaw', 'x_roll')
-VERTICAL_CASES = ('joint', 'cross', 'asymmetric', 'geometry')
+VERTICAL_CASES = ('joint', 'cross', 'asymmetric', 'geometry', 'payload')
 TIMES = np.array([0.0, 0.7, 1.5, 2.2, 3.0])
 HOME = np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])
 POSES = [  # asymmetric poses inside the workspace (x = G, alpha)

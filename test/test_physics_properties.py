@@ -160,13 +160,13 @@ def test_static_forces_are_linear_in_gravity(x, k, g):
 SCALED = ('inertia.cross_mass', 'inertia.cylinder_mass', 'inertia.piston_mass',
           'inertia.lower_platform_mass', 'inertia.upper_platform_mass')
 SCALED_DIAG = ('inertia.cross_diagonal', 'inertia.cylinder_diagonal', 'inertia.piston_diagonal',
-               'inertia.upper_platform_diagonal')
+               'inertia.upper_platform_diagonal', 'inertia.upper_platform_products')
 
 
 @MANY
 @given(states(), fl(0.2, 5.0))
 def test_forces_scale_with_all_masses_and_inertias(s, c):
-    base = {**rm.CASES['cross']}
+    base = {**rm.CASES['payload']}
     m1 = build_model(base)
     p = m1.parameters
     scaled = {n: c * p[n] for n in SCALED}
@@ -179,7 +179,7 @@ def test_forces_scale_with_all_masses_and_inertias(s, c):
 @FEW
 @given(poses(), vec(-0.5, 0.5, 6), vec(-2.0, 2.0, 6))
 def test_random_states_match_the_reference_model(x, xd, xdd):
-    for case in ('joint', 'asymmetric'):
+    for case in ('joint', 'asymmetric', 'payload'):
         model = build_model(rm.CASES[case])
         robot = rm.robot_from_parameters(rm.CASES[case])
         tr = rm.polynomial_trajectory(x, xd, xdd)

@@ -60,7 +60,8 @@ def test_reference_solver_is_sharp():
     assert np.abs(a - b).min() > 1e-2
 
 
-@pytest.mark.parametrize('case', ['joint', 'cross', 'asymmetric', 'geometry', 'tangential'])
+@pytest.mark.parametrize('case', ['joint', 'cross', 'asymmetric', 'geometry', 'tangential',
+                                  'payload'])
 @pytest.mark.parametrize('pose', range(len(POSES)))
 def test_static_forces_match_newton_euler(case, pose):
     x = POSES[pose]

@@ -43,6 +43,7 @@ import numpy as np
 from ..kinematics import VERTICAL_TOL
 from ..model import RobotModel
 from . import spectrum
+from .inertial import inertial_constants, parameter_vector
 from .status import (MIN_SINGULAR_VALUE, NOT_FINITE, NOT_UNIT_QUATERNION, OVERFLOW,
                      QUATERNION_NORM_TOL, SINGULAR, STROKE, VERTICAL)
 
@@ -65,8 +66,9 @@ class KernelConstants(NamedTuple):
     columns, the axis None when all three are z, else three (3, 1) columns.
     ``lower_arms``: (px, py) of S4 - G per lower leg; ``upper_arms``: (bx, by) of S1 - G per
     upper leg (the lever arms of a yaw of the lower platform).
-    ``platform_mass``: lower plus upper platform mass; ``platform_inertia``: the upper
-    platform's tensor about H in its frame, diagonal (J1, J2, J3).
+    ``platform_mass``: lower plus upper platform mass; ``platform_tensor``: the upper
+    platform's tensor about H in its frame (Jxx, Jyy, Jzz, Jxy, Jxz, Jyz); ``first_moment``:
+    its first moment m c about H in its frame.
     ``gravity``, ``h``, ``L0``, ``stroke`` (min, max of lambda); ``inv_r2``: 1 / r^2, the
     scale of the rotation block's Gram matrix; ``yaw_free``: the lower legs do not hold the
     yaw (tau_lock is computed).
@@ -80,26 +82,14 @@ class KernelConstants(NamedTuple):
     lower_arms: tuple
     upper_arms: tuple
     platform_mass: float
-    platform_inertia: tuple
+    platform_tensor: tuple
+    first_moment: tuple
     gravity: tuple
     h: float
     L0: float
     stroke: tuple
     inv_r2: float
     yaw_free: bool
-
-
-def _leg_inertia(p, l2: float, l3: float) -> tuple[float, float, float]:
-    """The central inertias of cylinder plus piston in the leg frame [u, n, w]: the cylinder's
-    frame is [u, n, w], the piston's [n, w, u]; under the ``joint`` reading each transverse
-    entry loses m (l/2)^2 (parallel axes)."""
-    J2 = p['inertia.cylinder_diagonal']
-    J3 = p['inertia.piston_diagonal']
-    s2 = s3 = 0.0
-    if p['inertia.reference'] == 'joint':
-        s2 = p['inertia.cylinder_mass'] * (l2 / 2) ** 2
-        s3 = p['inertia.piston_mass'] * (l3 / 2) ** 2
-    return (J2[0] + J3[2], (J2[1] - s2) + (J3[0] - s3), (J2[2] - s2) + (J3[1] - s3))
 
 
 def _column(values) -> np.ndarray:
@@ -109,7 +99,6 @@ def _column(values) -> np.ndarray:
 
 
 def _build(model: RobotModel) -> KernelConstants:
-    p = model.parameters
     axes = model.first_axes
     axis_list = [None if tuple(a) == (0.0, 0.0, 1.0) else tuple(a) for a in axes.tolist()]
     b = model.base_offsets.tolist()
@@ -127,18 +116,24 @@ def _build(model: RobotModel) -> KernelConstants:
                    group_axis(range(3)))
     upper_array = tuple(_column([c[i] for c in upper_float]) for i in range(4)) + (
         group_axis(range(3, 6)),)
-    Au, An, Aw = _leg_inertia(p, model.l2, model.l3)
-    g = tuple(model.gravity)
-    return KernelConstants(
-        leg=(model.m1, model.m2, model.m3, Au, An, Aw, p['inertia.cross_diagonal'][2],
-             g[0], g[1], g[2], model.l2 / 2, model.l3 / 2),
-        lower_float=lower_float, upper_float=upper_float, lower_array=lower_array,
+    kc = KernelConstants(
+        leg=(), lower_float=lower_float, upper_float=upper_float, lower_array=lower_array,
         upper_array=upper_array, lower_arms=tuple((q[j][0], q[j][1]) for j in range(3)),
-        upper_arms=tuple((b[j][0], b[j][1]) for j in range(3, 6)),
-        platform_mass=model.mp_lower + model.mp_upper,
-        platform_inertia=tuple(model.platform_inertia), gravity=g, h=model.h, L0=model.L0,
-        stroke=(model.stroke_min, model.stroke_max), inv_r2=1.0 / (model.r * model.r),
-        yaw_free=model.lower_yaw_free)
+        upper_arms=tuple((b[j][0], b[j][1]) for j in range(3, 6)), platform_mass=0.0,
+        platform_tensor=(), first_moment=(), gravity=tuple(model.gravity), h=model.h,
+        L0=model.L0, stroke=(model.stroke_min, model.stroke_max),
+        inv_r2=1.0 / (model.r * model.r), yaw_free=model.lower_yaw_free)
+    return with_parameters(kc, model, parameter_vector(model))
+
+
+def with_parameters(kc: KernelConstants, model: RobotModel, theta) -> KernelConstants:
+    """``kc`` (the constants of ``model``) with the inertial ones of theta (23,) instead, in
+    the model's reading of the leg inertias (:mod:`.inertial`; theta is not validated: the
+    regressor passes basis vectors)."""
+    c = inertial_constants(theta, model.parameters['inertia.reference'], model.l2, model.l3)
+    return kc._replace(leg=c.leg + kc.gravity + (model.l2 / 2, model.l3 / 2),
+                       platform_mass=c.platform_mass, platform_tensor=c.platform_tensor,
+                       first_moment=c.first_moment)
 
 
 _CACHE: dict[int, tuple] = {}
@@ -265,29 +260,43 @@ def leg_loads(sqrt, k, axis, dx, dy, dz, vx, vy, vz, ax, ay, az, bx, by, bz):
     return L, Ld, ux, uy, uz, Wx, Wy, Wz, Tx, Ty, Tz, rho
 
 
-def _lower_leg(sqrt, kc, state, cx, cy, axis):
-    """A lower leg: S1 fixed on the base, S4 = G + c. ``state``: G, G_dot, G_ddot."""
-    Gx, Gy, Gz, vGx, vGy, vGz, aGx, aGy, aGz = state
-    return leg_loads(sqrt, kc.leg, axis, Gx + cx, Gy + cy, Gz, vGx, vGy, vGz, aGx, aGy,
-                     aGz, 0.0, 0.0, 0.0)
+def _lower_legs(o, kc, state):
+    """The loads of legs A, B, C: S1 fixed on the base, S4 = G + c. The same loop runs over
+    the three legs' constants (floats) or once over their (3, 1) columns (arrays, three legs
+    at once); either way the result is the components per leg (rows (n,) for arrays)."""
+    Gx, Gy, Gz, vGx, vGy, vGz, aGx, aGy, aGz = state[:9]
+    k = kc.leg
+    sqrt = o.sqrt
+    out = [leg_loads(sqrt, k, axis, Gx + cx, Gy + cy, Gz, vGx, vGy, vGz, aGx, aGy, aGz, 0.0,
+                     0.0, 0.0)
+           for cx, cy, axis in ((kc.lower_array,) if o.form else kc.lower_float)]
+    return tuple(zip(*out[0])) if o.form else out
 
 
-def _upper_leg(sqrt, kc, state, px, py, bx, by, axis):
-    """An upper leg: S1 = G + b rides on the lower platform, S4 = H + Q p; also q = S4 - H.
-    ``state``: Q, G_ddot, omega, eps."""
-    Q, aGx, aGy, aGz, wx, wy, wz, ex, ey, ez = state
+def _upper_legs(o, kc, Q, state):
+    """The loads of legs D, E, F (as :func:`_lower_legs`), each with q = S4 - H: S1 = G + b
+    rides on the lower platform, S4 = H + Q p, d_dot = omega x q, d_ddot = eps x q +
+    omega x (omega x q)."""
     Q00, Q01, _, Q10, Q11, _, Q20, Q21, _ = Q
-    qx = Q00 * px + Q01 * py
-    qy = Q10 * px + Q11 * py
-    qz = Q20 * px + Q21 * py
-    # d_dot = omega x q, d_ddot = eps x q + omega x (omega x q)
-    vx = wy * qz - wz * qy
-    vy = wz * qx - wx * qz
-    vz = wx * qy - wy * qx
-    return leg_loads(sqrt, kc.leg, axis, qx - bx, qy - by, kc.h + qz, vx, vy, vz,
-                     ey * qz - ez * qy + wy * vz - wz * vy,
-                     ez * qx - ex * qz + wz * vx - wx * vz,
-                     ex * qy - ey * qx + wx * vy - wy * vx, aGx, aGy, aGz) + (qx, qy, qz)
+    aGx, aGy, aGz = state[6:9]
+    wx, wy, wz, ex, ey, ez = state[13:]
+    k = kc.leg
+    h = kc.h
+    sqrt = o.sqrt
+    out = []
+    for px, py, bx, by, axis in ((kc.upper_array,) if o.form else kc.upper_float):
+        qx = Q00 * px + Q01 * py
+        qy = Q10 * px + Q11 * py
+        qz = Q20 * px + Q21 * py
+        vx = wy * qz - wz * qy
+        vy = wz * qx - wx * qz
+        vz = wx * qy - wy * qx
+        out.append(leg_loads(sqrt, k, axis, qx - bx, qy - by, h + qz, vx, vy, vz,
+                             ey * qz - ez * qy + wy * vz - wz * vy,
+                             ez * qx - ex * qz + wz * vx - wx * vz,
+                             ex * qy - ey * qx + wx * vy - wy * vx, aGx, aGy, aGz)
+                   + (qx, qy, qz))
+    return tuple(zip(*out[0])) if o.form else out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -337,19 +346,49 @@ def _workspace(o, kc, check, L, rho):
 
 
 def _platform_load(kc, Q, state):
-    """The upper platform's inertia moment about H, base frame: Q (J eps_p + omega_p x J
-    omega_p) with eps_p = Q^T eps, omega_p = Q^T omega (the full Euler equation)."""
+    """The upper platform's inertia-plus-gravity force F (passed to G through H) and moment
+    M_H about H, base frame, for the tensor J about H and the first moment m c (platform
+    frame) of :class:`KernelConstants`:
+
+    * F = m (G_ddot - g) + eps x c_b + omega x (omega x c_b), with the lower platform's
+      m_lower (G_ddot - g) added (``platform_mass`` is both masses) and c_b = Q (m c);
+    * M_H = Q (J eps_p + omega_p x J omega_p) + c_b x (G_ddot - g), eps_p = Q^T eps,
+      omega_p = Q^T omega (the full Euler equation about H, which moves with G).
+    """
     Q00, Q01, Q02, Q10, Q11, Q12, Q20, Q21, Q22 = Q
+    ax, ay, az = state[6:9]
     wx, wy, wz, ex, ey, ez = state[13:]
-    J1, J2, J3 = kc.platform_inertia
+    gx, gy, gz = kc.gravity
+    ax = ax - gx
+    ay = ay - gy
+    az = az - gz
+    Jxx, Jyy, Jzz, Jxy, Jxz, Jyz = kc.platform_tensor
     op1 = Q00 * wx + Q10 * wy + Q20 * wz
     op2 = Q01 * wx + Q11 * wy + Q21 * wz
     op3 = Q02 * wx + Q12 * wy + Q22 * wz
-    m1 = J1 * (Q00 * ex + Q10 * ey + Q20 * ez) + (J3 - J2) * op2 * op3
-    m2 = J2 * (Q01 * ex + Q11 * ey + Q21 * ez) + (J1 - J3) * op3 * op1
-    m3 = J3 * (Q02 * ex + Q12 * ey + Q22 * ez) + (J2 - J1) * op1 * op2
-    return (Q00 * m1 + Q01 * m2 + Q02 * m3, Q10 * m1 + Q11 * m2 + Q12 * m3,
-            Q20 * m1 + Q21 * m2 + Q22 * m3)
+    ep1 = Q00 * ex + Q10 * ey + Q20 * ez
+    ep2 = Q01 * ex + Q11 * ey + Q21 * ez
+    ep3 = Q02 * ex + Q12 * ey + Q22 * ez
+    Jo1 = Jxx * op1 + Jxy * op2 + Jxz * op3
+    Jo2 = Jxy * op1 + Jyy * op2 + Jyz * op3
+    Jo3 = Jxz * op1 + Jyz * op2 + Jzz * op3
+    m1 = Jxx * ep1 + Jxy * ep2 + Jxz * ep3 + (op2 * Jo3 - op3 * Jo2)
+    m2 = Jxy * ep1 + Jyy * ep2 + Jyz * ep3 + (op3 * Jo1 - op1 * Jo3)
+    m3 = Jxz * ep1 + Jyz * ep2 + Jzz * ep3 + (op1 * Jo2 - op2 * Jo1)
+    c1, c2, c3 = kc.first_moment
+    cx = Q00 * c1 + Q01 * c2 + Q02 * c3
+    cy = Q10 * c1 + Q11 * c2 + Q12 * c3
+    cz = Q20 * c1 + Q21 * c2 + Q22 * c3
+    vx = wy * cz - wz * cy  # omega x c_b
+    vy = wz * cx - wx * cz
+    vz = wx * cy - wy * cx
+    mp = kc.platform_mass
+    return ((mp * ax + (ey * cz - ez * cy) + (wy * vz - wz * vy),
+             mp * ay + (ez * cx - ex * cz) + (wz * vx - wx * vz),
+             mp * az + (ex * cy - ey * cx) + (wx * vy - wy * vx)),
+            (Q00 * m1 + Q01 * m2 + Q02 * m3 + (cy * az - cz * ay),
+             Q10 * m1 + Q11 * m2 + Q12 * m3 + (cz * ax - cx * az),
+             Q20 * m1 + Q21 * m2 + Q22 * m3 + (cx * ay - cy * ax)))
 
 
 def _solve3(cx, cy, cz, Fx, Fy, Fz):
@@ -415,26 +454,22 @@ def assemble(o, kc, check, state):
     tau_lock.
     """
     Q = _checked_rotation(o, check, state)
-    lower_c, upper_c = (kc.lower_array, kc.upper_array) if o.form else (kc.lower_float,
-                                                                        kc.upper_float)
     ((LA, vA, uxA, uyA, uzA, WxA, WyA, WzA, _, _, _, rA),
      (LB, vB, uxB, uyB, uzB, WxB, WyB, WzB, _, _, _, rB),
      (LC, vC, uxC, uyC, uzC, WxC, WyC, WzC, _, _, _, rC)
-     ) = o.legs(_lower_leg, kc, state[:9], lower_c)
+     ) = _lower_legs(o, kc, state)
     ((LD, vD, uxD, uyD, uzD, WxD, WyD, WzD, TxD, TyD, TzD, rD, qxD, qyD, qzD),
      (LE, vE, uxE, uyE, uzE, WxE, WyE, WzE, TxE, TyE, TzE, rE, qxE, qyE, qzE),
      (LF, vF, uxF, uyF, uzF, WxF, WyF, WzF, TxF, TyF, TzF, rF, qxF, qyF, qzF)
-     ) = o.legs(_upper_leg, kc, (Q,) + state[6:9] + state[13:], upper_c)
+     ) = _upper_legs(o, kc, Q, state)
     lam = _workspace(o, kc, check, (LA, LB, LC, LD, LE, LF), (rA, rB, rC, rD, rE, rF))
     # the balances: translation of G (both platforms, every leg; all of an upper leg's load
-    # reaches G through the lower platform) and rotation about H (q x W of each upper leg,
-    # q = S4 - H, and the platform's own moment)
-    gx, gy, gz = kc.gravity
-    mp = kc.platform_mass
-    Mx, My, Mz = _platform_load(kc, Q, state)
-    FG = (mp * (state[6] - gx) + (WxA + WxB + WxC) + (TxD + TxE + TxF),
-          mp * (state[7] - gy) + (WyA + WyB + WyC) + (TyD + TyE + TyF),
-          mp * (state[8] - gz) + (WzA + WzB + WzC) + (TzD + TzE + TzF))
+    # and the upper platform's force reach G through the lower platform) and rotation about H
+    # (q x W of each upper leg, q = S4 - H, and the platform's own moment about H)
+    (Fx, Fy, Fz), (Mx, My, Mz) = _platform_load(kc, Q, state)
+    FG = (Fx + (WxA + WxB + WxC) + (TxD + TxE + TxF),
+          Fy + (WyA + WyB + WyC) + (TyD + TyE + TyF),
+          Fz + (WzA + WzB + WzC) + (TzD + TzE + TzF))
     MH = (Mx + ((qyD * WzD - qzD * WyD) + (qyE * WzE - qzE * WyE) + (qyF * WzF - qzF * WyF)),
           My + ((qzD * WxD - qxD * WzD) + (qzE * WxE - qxE * WzE) + (qzF * WxF - qxF * WzF)),
           Mz + ((qxD * WyD - qyD * WxD) + (qxE * WyE - qyE * WxE) + (qxF * WyF - qyF * WxF)))
@@ -472,20 +507,6 @@ class Form(NamedTuple):
     all: object
     where: object
     spectrum: spectrum.Spectrum
-    legs: object
-
-
-def _legs_float(leg, kc, state, constants):
-    """Run ``leg`` on each of three legs' constants: its components per leg."""
-    a, b, c = constants
-    sqrt = math.sqrt
-    return leg(sqrt, kc, state, *a), leg(sqrt, kc, state, *b), leg(sqrt, kc, state, *c)
-
-
-def _legs_array(leg, kc, state, constants):
-    """Run ``leg`` once on (3, 1) columns of constants, for all three legs at once: the
-    components per leg, as rows (n,) of the (3, n) results."""
-    return tuple(zip(*leg(np.sqrt, kc, state, *constants)))
 
 
 def _identity(x):
@@ -500,6 +521,5 @@ def _fwhere(cond, a, b):
     return a if cond else b
 
 
-FLOAT = Form(0, math.sqrt, math.isfinite, _not, _identity, _fwhere, spectrum.FLOAT, _legs_float)
-ARRAY = Form(1, np.sqrt, np.isfinite, np.logical_not, np.all, np.where, spectrum.ARRAY,
-             _legs_array)
+FLOAT = Form(0, math.sqrt, math.isfinite, _not, _identity, _fwhere, spectrum.FLOAT)
+ARRAY = Form(1, np.sqrt, np.isfinite, np.logical_not, np.all, np.where, spectrum.ARRAY)
