@@ -8,15 +8,20 @@ imports rclpy; ``hybrid_robot_dynamics.ros`` and ``hybrid_robot_dynamics.bag`` h
 parts. Frames, signs and names: see :mod:`hybrid_robot_dynamics.kinematics`.
 """
 
-from .dynamics import (DynamicsResult, DynamicsStatus, PlatformState, SampleResult,
-                       inverse_dynamics, inverse_dynamics_one, inverse_dynamics_status,
-                       static_forces)
+from .dynamics import (PARAMETER_NAMES, BaseParameters, DynamicsResult, DynamicsStatus,
+                       PlatformState, Regressor, SampleResult, base_parameters,
+                       inverse_dynamics, inverse_dynamics_one, inverse_dynamics_regressor,
+                       inverse_dynamics_status, parameter_vector, parameters_from_vector,
+                       pseudo_inertias, static_forces)
 from .errors import (HybridRobotError, ParameterError, SingularConfigurationError, StateError,
                      WorkspaceError)
 from .model import LEG_NAMES, RobotModel, build_model, default_model, model_from_file
 from .trajectories import SCENARIOS, scenario_state, time_grid
 
 __all__ = [
+    'BaseParameters', 'PARAMETER_NAMES', 'Regressor', 'base_parameters',
+    'inverse_dynamics_regressor', 'parameter_vector', 'parameters_from_vector',
+    'pseudo_inertias',
     'DynamicsResult', 'DynamicsStatus', 'HybridRobotError', 'LEG_NAMES', 'ParameterError',
     'PlatformState', 'RobotModel', 'SCENARIOS', 'SampleResult', 'SingularConfigurationError',
     'StateError', 'WorkspaceError', 'build_model', 'default_model', 'inverse_dynamics',

@@ -131,3 +131,46 @@ def inertial_constants(theta, reference: str, l2: float, l3: float) -> InertialC
     Aw = (t[7] - s2) + (t[10] - s3)
     return InertialConstants((m1, m2, m3, Au, An, Aw, J1k), t[12] + t[13], tuple(t[14:20]),
                              tuple(t[20:23]))
+
+
+BODIES = ('cross', 'cylinder', 'piston', 'lower_platform', 'upper_platform')
+"""The bodies of :func:`pseudo_inertias`, in order (each of the six legs has a cross, a
+cylinder and a piston with the same values)."""
+
+
+def pseudo_inertias(theta, reference: str, l2: float, l3: float) -> dict[str, np.ndarray]:
+    """The 4x4 pseudo-inertia matrix P = [[Sigma, h], [h^T, m]] of each body (Wensing, Kim,
+    Slotine 2017), Sigma = tr(I_o)/2 1 - I_o the second moment and h = m c the first moment
+    about the body frame's origin, I_o the tensor about that origin; linear in theta (23,)
+    for a fixed ``reference`` and fixed lengths. A set of values is one that bodies can have
+    exactly when every P is positive semidefinite.
+
+    Origins and frames: the cross at S1 in [e_h, n, k] (its mass centre at S1); the cylinder
+    at S1 in [u, n, w] (mass centre l2/2 along u); the piston at S3 in [n, w, u] (mass centre
+    l3/2 along u); the lower platform at G (only its mass enters the dynamics, so its P has
+    the mass alone); the upper platform at H in its frame.
+    """
+    t = np.asarray(theta, dtype=float)
+    out = {}
+    for name, m, diag, c in (('cross', t[0], t[1:4], (0.0, 0.0, 0.0)),
+                             ('cylinder', t[4], t[5:8], (l2 / 2, 0.0, 0.0)),
+                             ('piston', t[8], t[9:12], (0.0, 0.0, l3 / 2))):
+        c = np.array(c)
+        I_o = np.diag(diag)
+        if reference == 'com' and name != 'cross':
+            I_o = I_o + m * ((c @ c) * np.eye(3) - np.outer(c, c))
+        out[name] = _pseudo(m, m * c, I_o)
+    out['lower_platform'] = _pseudo(t[12], np.zeros(3), np.zeros((3, 3)))
+    (xx, yy, zz), (xy, xz, yz) = t[14:17], t[17:20]
+    out['upper_platform'] = _pseudo(t[13], t[20:23],
+                                    np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
+    return out
+
+
+def _pseudo(m, h, I_o) -> np.ndarray:
+    P = np.empty((4, 4))
+    P[:3, :3] = 0.5 * np.trace(I_o) * np.eye(3) - I_o
+    P[:3, 3] = h
+    P[3, :3] = h
+    P[3, 3] = m
+    return P
