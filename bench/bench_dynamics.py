@@ -3,7 +3,9 @@
 
 Prints the figures, the command that made them, and, last, one JSON line with
 ``single_sample_us_median``, ``batch_samples_per_s`` and ``solve6_us_median`` (plus the
-ratios, and the rate of ``inverse_dynamics_status`` on a batch with 1 % bad samples).
+ratios, the rate of ``inverse_dynamics_status`` on a batch with 1 % bad samples, and the
+forward kinematics of the batch's strokes and rates next to its inverse dynamics,
+``forward_kinematics_over_inverse_dynamics``; the target is at most 10).
 Usage: ``.venv/bin/python bench/bench_dynamics.py [--batch 100000] [--repeats 7]``.
 """
 
@@ -21,8 +23,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from hybrid_robot_dynamics import (build_model, inverse_dynamics,  # noqa: E402
-                                   inverse_dynamics_one, inverse_dynamics_status)
+from hybrid_robot_dynamics import (build_model, forward_kinematics,  # noqa: E402
+                                   inverse_dynamics, inverse_dynamics_one,
+                                   inverse_dynamics_status)
 from hybrid_robot_dynamics.dynamics import PlatformState  # noqa: E402
 from hybrid_robot_dynamics.trajectories import scenario_state, time_grid  # noqa: E402
 
@@ -72,6 +75,10 @@ def main() -> int:
     status_s = min(_timed(lambda: inverse_dynamics_status(model, damaged))
                    for _ in range(args.repeats))
     status_rate = args.batch / status_s
+    # forward kinematics of the same path's strokes and rates (a recorded path, followed)
+    res = inverse_dynamics(model, state)
+    fk_s = min(_timed(lambda: forward_kinematics(model, res.displacement, res.velocity))
+               for _ in range(3))
 
     cmd = 'python ' + ' '.join([os.path.relpath(__file__)] + sys.argv[1:])
     print(f'command: {cmd}')
@@ -85,6 +92,9 @@ def main() -> int:
           f'of a batched 6x6 np.linalg.solve per sample ({solve_rate:,.0f} solves/s)')
     print(f'batch of {args.batch} with 1 % bad samples (inverse_dynamics_status): '
           f'{status_rate:12,.0f} samples/s')
+    print(f'forward kinematics of the batch (forward_kinematics, with stroke rates): '
+          f'{1e6 * fk_s / args.batch:.3f} us/sample = {fk_s / batch_s:5.2f} x the batch '
+          f'inverse dynamics per sample')
     print(json.dumps({
         'single_sample_us_median': round(single, 3),
         'batch_samples_per_s': round(batch_rate),
@@ -93,6 +103,8 @@ def main() -> int:
         'batch_solve6_per_s': round(solve_rate),
         'batch_time_over_batched_solve': round(batch_s / batch_solve_s, 3),
         'batch_status_1pct_bad_samples_per_s': round(status_rate),
+        'forward_kinematics_us_per_sample': round(1e6 * fk_s / args.batch, 3),
+        'forward_kinematics_over_inverse_dynamics': round(fk_s / batch_s, 3),
     }))
     return 0
 

@@ -13,20 +13,20 @@ from .dynamics import (PARAMETER_NAMES, BaseParameters, DynamicsResult, Dynamics
                        inverse_dynamics, inverse_dynamics_one, inverse_dynamics_regressor,
                        inverse_dynamics_status, parameter_vector, parameters_from_vector,
                        pseudo_inertias, static_forces)
-from .errors import (HybridRobotError, ParameterError, SingularConfigurationError, StateError,
-                     WorkspaceError)
+from .errors import (ConvergenceError, HybridRobotError, ParameterError,
+                     SingularConfigurationError, StateError, WorkspaceError)
+from .forward import ForwardKinematics, forward_kinematics
 from .model import LEG_NAMES, RobotModel, build_model, default_model, model_from_file
 from .trajectories import SCENARIOS, scenario_state, time_grid
 
 __all__ = [
-    'BaseParameters', 'PARAMETER_NAMES', 'Regressor', 'base_parameters',
-    'inverse_dynamics_regressor', 'parameter_vector', 'parameters_from_vector',
-    'pseudo_inertias',
-    'DynamicsResult', 'DynamicsStatus', 'HybridRobotError', 'LEG_NAMES', 'ParameterError',
-    'PlatformState', 'RobotModel', 'SCENARIOS', 'SampleResult', 'SingularConfigurationError',
-    'StateError', 'WorkspaceError', 'build_model', 'default_model', 'inverse_dynamics',
-    'inverse_dynamics_one', 'inverse_dynamics_status', 'model_from_file', 'scenario_state',
-    'static_forces', 'time_grid',
+    'base_parameters', 'BaseParameters', 'build_model', 'ConvergenceError', 'default_model',
+    'DynamicsResult', 'DynamicsStatus', 'forward_kinematics', 'ForwardKinematics',
+    'HybridRobotError', 'inverse_dynamics', 'inverse_dynamics_one', 'inverse_dynamics_regressor',
+    'inverse_dynamics_status', 'LEG_NAMES', 'model_from_file', 'PARAMETER_NAMES',
+    'parameter_vector', 'ParameterError', 'parameters_from_vector', 'PlatformState',
+    'pseudo_inertias', 'Regressor', 'RobotModel', 'SampleResult', 'scenario_state', 'SCENARIOS',
+    'SingularConfigurationError', 'StateError', 'static_forces', 'time_grid', 'WorkspaceError',
 ]
 
 __version__ = '0.1.0'

@@ -113,3 +113,8 @@ class WorkspaceError(HybridRobotError):
 
 class SingularConfigurationError(HybridRobotError):
     """The actuator Jacobian is singular (or too close to it) at this pose."""
+
+
+class ConvergenceError(HybridRobotError):
+    """An iterative solve found no solution: no pose of the upper platform near the path has
+    these strokes (the forward kinematics' Newton method did not converge)."""

@@ -1,5 +1,8 @@
 """Position-level kinematics: joint positions, leg axes, actuator displacements, Jacobians.
 
+This module owns the inverse kinematics (pose -> strokes) and the Jacobians; the forward
+kinematics (strokes -> pose and twist) is :mod:`.forward` (doc/model.md).
+
 Frames and names (written once here, used everywhere; doc/model.md is the reference):
 
 * Base frame O, z up (ROS ``base_link`` by default). Every vector in this library is

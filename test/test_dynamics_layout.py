@@ -16,7 +16,8 @@ PUBLIC = ('BATCH_CHUNK', 'DynamicsResult', 'DynamicsStatus', 'FirstFailures',
           'MIN_SINGULAR_VALUE', 'PlatformState', 'QUATERNION_NORM_TOL', 'STATUS_NAMES',
           'SampleResult', 'inverse_dynamics', 'inverse_dynamics_one', 'inverse_dynamics_status',
           'static_forces')
-CORE_FILES = sorted((PKG / 'dynamics').glob('*.py')) + [PKG / 'model.py', PKG / 'kinematics.py']
+CORE_FILES = sorted((PKG / 'dynamics').glob('*.py')) + [PKG / f'{m}.py' for m in (
+    'model', 'kinematics', 'forward')]
 MAX_FUNCTION_LINES = 60
 UNROLLED = {('kernel.py', 'leg_loads')}  # the per-leg kernel, unrolled on purpose (its docstring)
 

@@ -10,7 +10,8 @@ import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PKG = REPO / 'hybrid_robot_dynamics'
-LIBRARY_MODULES = ('params', 'model', 'errors', 'kinematics', 'dynamics', 'trajectories')
+LIBRARY_MODULES = ('params', 'model', 'errors', 'kinematics', 'forward', 'dynamics',
+                   'trajectories')
 ROS_IMPORT = re.compile(r'^\s*(import\s+rclpy\b|from\s+rclpy\b)', re.MULTILINE)
 
 
