@@ -407,15 +407,22 @@ def _check_conditioning(model: RobotModel, legs: _Legs, refusals: _Refusals, sto
     refusals.add(vertical.any(axis=0), 'vertical', np.array(LEG_NAMES, dtype=object)[leg],
                  legs.rho[leg, np.arange(stop)], upto=stop)
     ux, uy, uz = legs.u
+    low = (ux[:3], uy[:3], uz[:3])
     with np.errstate(all='ignore'):
-        _, s_low = spectrum.block_conditioning(spectrum.ARRAY, tuple(ux[:3]), tuple(uy[:3]),
-                                               tuple(uz[:3]), 1.0)
-        _, s_up = spectrum.block_conditioning(spectrum.ARRAY, *(tuple(c) for c in legs.a),
-                                              1.0 / (model.r * model.r))
+        _, s_low = spectrum.block_conditioning(spectrum.ARRAY, *low, 1.0, _det(low))
+        _, s_up = spectrum.block_conditioning(spectrum.ARRAY, *legs.a,
+                                              1.0 / (model.r * model.r), _det(legs.a))
     lower = s_low <= s_up
     smin = np.where(lower, s_low, s_up)
     refusals.add(~(smin >= MIN_SINGULAR_VALUE), 'singular',
                  np.where(lower, 'ABC', 'DEF').astype(object), smin, upto=stop)
+
+
+def _det(rows) -> np.ndarray:
+    """det of the 3x3 blocks whose rows k have components (ax[k], ay[k], az[k])."""
+    ax, ay, az = rows
+    return (ax[0] * (ay[1] * az[2] - az[1] * ay[2]) + ay[0] * (az[1] * ax[2] - ax[1] * az[2])
+            + az[0] * (ax[1] * ay[2] - ay[1] * ax[2]))
 
 
 def _twist(legs: _Legs, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

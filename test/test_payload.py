@@ -180,3 +180,19 @@ def test_the_defaults_are_the_centred_paper_platform():
     assert model.platform_products == (0.0, 0.0, 0.0)
     assert_close(model.upper_platform_tensor, np.diag([0.6, 0.6, 1.2]), what='Jp about H')
     assert math.isclose(model.mp_upper, 5.0)
+
+
+def test_both_paths_agree_with_a_payload():
+    """The one-sample path (Python floats) and the batch (numpy rows) run the same payload
+    terms: equal to round-off."""
+    from hybrid_robot_dynamics import inverse_dynamics_one, trajectories as traj
+    model = build_model(rm.CASES['payload'])
+    state = traj.scenario_state('general', np.linspace(0.0, 3.0, 7), model.h)
+    batch = inverse_dynamics(model, state)
+    for i in range(7):
+        one = inverse_dynamics_one(model, *(getattr(state, f)[i].tolist()
+                                             for f in state.FIELDS))
+        assert_close(one.force, batch.force[i], atol=1e-12 * np.abs(batch.force).max(),
+                     what=f'f, sample {i}: single vs batch')
+        assert_close(one.lock_torque, batch.lock_torque[i],
+                     atol=1e-12 * np.abs(batch.force).max(), what=f'tau_lock, sample {i}')

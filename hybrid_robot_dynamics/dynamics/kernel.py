@@ -391,19 +391,26 @@ def _platform_load(kc, Q, state):
              Q20 * m1 + Q21 * m2 + Q22 * m3 + (cx * ay - cy * ax)))
 
 
-def _solve3(cx, cy, cz, Fx, Fy, Fz):
-    """Cramer solve of sum_k f_k c_k = F for three columns c_k = (cx[k], cy[k], cz[k]) (floats,
-    or rows of (3, n) arrays). Call only for a non-singular system (checked before)."""
-    c12x = cy[1] * cz[2] - cz[1] * cy[2]
-    c12y = cz[1] * cx[2] - cx[1] * cz[2]
-    c12z = cx[1] * cy[2] - cy[1] * cx[2]
-    c20x = cy[2] * cz[0] - cz[2] * cy[0]
-    c20y = cz[2] * cx[0] - cx[2] * cz[0]
-    c20z = cx[2] * cy[0] - cy[2] * cx[0]
-    c01x = cy[0] * cz[1] - cz[0] * cy[1]
-    c01y = cz[0] * cx[1] - cx[0] * cz[1]
-    c01z = cx[0] * cy[1] - cy[0] * cx[1]
-    idet = 1.0 / (cx[0] * c12x + cy[0] * c12y + cz[0] * c12z)
+def _cofactors(cx, cy, cz):
+    """For the 3x3 system with columns c_k = (cx[k], cy[k], cz[k]) (floats, or rows of (3, n)
+    arrays): the cross products c1 x c2, c2 x c0, c0 x c1 (9 components) and the determinant
+    c0 . (c1 x c2)."""
+    x0, x1, x2 = cx
+    y0, y1, y2 = cy
+    z0, z1, z2 = cz
+    c12x = y1 * z2 - z1 * y2
+    c12y = z1 * x2 - x1 * z2
+    c12z = x1 * y2 - y1 * x2
+    return (c12x, c12y, c12z, y2 * z0 - z2 * y0, z2 * x0 - x2 * z0, x2 * y0 - y2 * x0,
+            y0 * z1 - z0 * y1, z0 * x1 - x0 * z1, x0 * y1 - y0 * x1,
+            x0 * c12x + y0 * c12y + z0 * c12z)
+
+
+def _solve3(cof, Fx, Fy, Fz):
+    """Cramer solve of sum_k f_k c_k = F from :func:`_cofactors` of the columns. Call only
+    for a non-singular system (checked before)."""
+    c12x, c12y, c12z, c20x, c20y, c20z, c01x, c01y, c01z, det = cof
+    idet = 1.0 / det
     return ((Fx * c12x + Fy * c12y + Fz * c12z) * idet,
             (Fx * c20x + Fy * c20y + Fz * c20z) * idet,
             (Fx * c01x + Fy * c01y + Fz * c01z) * idet)
@@ -412,13 +419,15 @@ def _solve3(cx, cy, cz, Fx, Fy, Fz):
 def _solve(o, kc, check, lower_cols, upper_cols, FG, MH):
     """The conditioning of the normalised blocks (a singular pose is refused before solving),
     then the two 3x3 solves: f (6-tuple), sigma_min and the condition number."""
-    emax_l, smin_l = spectrum.block_conditioning(o.spectrum, *lower_cols, 1.0)
-    emax_u, smin_u = spectrum.block_conditioning(o.spectrum, *upper_cols, kc.inv_r2)
+    low = _cofactors(*lower_cols)
+    up = _cofactors(*upper_cols)
+    emax_l, smin_l = spectrum.block_conditioning(o.spectrum, *lower_cols, 1.0, low[9])
+    emax_u, smin_u = spectrum.block_conditioning(o.spectrum, *upper_cols, kc.inv_r2, up[9])
     lower_worst = smin_l <= smin_u
     smin = o.where(lower_worst, smin_l, smin_u)
     check(o.lnot(smin >= MIN_SINGULAR_VALUE), SINGULAR, o.where(lower_worst, 0, 1), smin)
     cond = o.sqrt(o.where(emax_l > emax_u, emax_l, emax_u)) / smin
-    return _solve3(*lower_cols, *FG) + _solve3(*upper_cols, *MH), smin, cond
+    return _solve3(low, *FG) + _solve3(up, *MH), smin, cond
 
 
 def _lock_torque(kc, f, lower, upper):

@@ -192,9 +192,10 @@ FLOAT = Spectrum(math.sqrt, _extreme_eigs_float, _smallest_singular_float)
 ARRAY = Spectrum(np.sqrt, _extreme_eigs_array, _smallest_singular_array)
 
 
-def block_conditioning(form: Spectrum, cx, cy, cz, scale):
-    """For the block J with rows c_k = (cx[k], cy[k], cz[k]) scaled by sqrt(scale): the
-    largest eigenvalue of J J^T (sigma_max^2) and the smallest singular value of J.
+def block_conditioning(form: Spectrum, cx, cy, cz, scale, det):
+    """For the block J with rows c_k = (cx[k], cy[k], cz[k]) scaled by sqrt(scale), ``det``
+    the determinant of the unscaled rows: the largest eigenvalue of J J^T (sigma_max^2) and
+    the smallest singular value of J.
 
     The smallest singular value is taken as |det J| / sqrt(largest * middle): det J from the
     triple product carries an absolute error of about eps, so sigma_min gets a relative error
@@ -210,6 +211,5 @@ def block_conditioning(form: Spectrum, cx, cy, cz, scale):
     emax, emin = form.extreme_eigs(g11, g22, g33, scale * (x0 * x1 + y0 * y1 + z0 * z1),
                                    scale * (x0 * x2 + y0 * y2 + z0 * z2),
                                    scale * (x1 * x2 + y1 * y2 + z1 * z2))
-    det = (x0 * (y1 * z2 - z1 * y2) + y0 * (z1 * x2 - x1 * z2)
-           + z0 * (x1 * y2 - y1 * x2)) * (scale * form.sqrt(scale))
-    return emax, form.smallest_singular(emax, emin, g11 + g22 + g33 - emax - emin, det)
+    return emax, form.smallest_singular(emax, emin, g11 + g22 + g33 - emax - emin,
+                                        det * (scale * form.sqrt(scale)))
