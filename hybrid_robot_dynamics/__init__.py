@@ -1,7 +1,11 @@
 """Inverse dynamics of the Staicu-Craifaleanu (2017) two-module hybrid parallel robot.
 
 A 3-UPU translational module (legs A, B, C) carries a 3-UPS/S spherical module (legs D, E, F).
-Platform motion in; the six actuator displacements, velocities, forces and powers out.
+Platform motion in; the six actuator displacements, velocities, forces and powers out
+(:mod:`.dynamics`). Also the forward kinematics, measured strokes to the platforms' pose and
+twist (:mod:`.forward`), and the regressor of the forces in the robot's inertial parameters
+with its identifiable combinations (:mod:`.dynamics.regressor`). The specification is
+doc/model.md.
 
 This package's library layer (everything importable from here) needs numpy only and never
 imports rclpy; ``hybrid_robot_dynamics.ros`` and ``hybrid_robot_dynamics.bag`` hold the ROS

@@ -149,8 +149,9 @@ def constants(model: RobotModel) -> KernelConstants:
     key = id(model)
 
     def forget(ref, key=key):
-        if _CACHE.get(key, (None,))[0] is ref:
-            del _CACHE[key]
+        entry = _CACHE.get(key)
+        if entry is not None and entry[0] is ref:
+            _CACHE.pop(key, None)
 
     _CACHE[key] = (weakref.ref(model, forget), built)
     return built
