@@ -35,21 +35,23 @@ def inverse_dynamics_one(model: RobotModel, position: Sequence[float],
     :class:`SingularConfigurationError` (sample index 0) naming the field and the leg: the
     error :meth:`DynamicsStatus.error` gives for this sample in a batch.
     """
-    try:
-        Gx, Gy, Gz = map(float, position)
-        vGx, vGy, vGz = map(float, velocity)
-        aGx, aGy, aGz = map(float, acceleration)
-        qx, qy, qz, qw = map(float, quaternion)
-        wx, wy, wz = map(float, angular_velocity)
-        ex, ey, ez = map(float, angular_acceleration)
+    try:  # unpacking checks each field's length, float() each value's type
+        Gx, Gy, Gz = position
+        vGx, vGy, vGz = velocity
+        aGx, aGy, aGz = acceleration
+        qx, qy, qz, qw = quaternion
+        wx, wy, wz = angular_velocity
+        ex, ey, ez = angular_acceleration
+        state = (float(Gx), float(Gy), float(Gz), float(vGx), float(vGy), float(vGz),
+                 float(aGx), float(aGy), float(aGz), float(qx), float(qy), float(qz),
+                 float(qw), float(wx), float(wy), float(wz), float(ex), float(ey), float(ez))
     except (TypeError, ValueError):
         _raise_shape_error_one((position, velocity, acceleration, quaternion,
                                 angular_velocity, angular_acceleration))
         raise  # pragma: no cover - _raise_shape_error_one always raises
-    state = (Gx, Gy, Gz, vGx, vGy, vGz, aGx, aGy, aGz, qx, qy, qz, qw, wx, wy, wz, ex, ey, ez)
     try:
-        return SampleResult(*kernel.assemble(kernel.FLOAT, kernel.constants(model), fail_first,
-                                             state))
+        return SampleResult._make(kernel.assemble(kernel.FLOAT, kernel.constants(model),
+                                                  fail_first, state))
     except Failed as failed:
         code, index, value = failed.code, failed.index, failed.value
     # raised outside the handler: the error keeps no reference to the failed pass

@@ -35,6 +35,7 @@ per model (:func:`constants`); the model itself stays a pure description.
 from __future__ import annotations
 
 import math
+import operator
 import weakref
 from typing import NamedTuple
 
@@ -519,17 +520,9 @@ class Form(NamedTuple):
     spectrum: spectrum.Spectrum
 
 
-def _identity(x):
-    return x
-
-
-def _not(x):
-    return not x
-
-
 def _fwhere(cond, a, b):
     return a if cond else b
 
 
-FLOAT = Form(0, math.sqrt, math.isfinite, _not, _identity, _fwhere, spectrum.FLOAT)
+FLOAT = Form(0, math.sqrt, math.isfinite, operator.not_, bool, _fwhere, spectrum.FLOAT)
 ARRAY = Form(1, np.sqrt, np.isfinite, np.logical_not, np.all, np.where, spectrum.ARRAY)
