@@ -1,11 +1,13 @@
 """``play``: publish a bag's messages with their recorded timing, like ``ros2 bag play``.
 
 Messages go out in log-time order (per chunk, chunks in time order) at the recorded spacing
-divided by ``rate``, as serialized bytes (no deserialization), with the recorded QoS of each
-topic (its first offered profile; reliable, volatile, depth 10 when none is recorded). Before
-the first message the player waits, up to ``wait_for_subscribers_s``, until every topic it
-plays has a matched subscriber, so that a replay loses nothing at the start; after the last one
-it waits for reliable subscribers to acknowledge everything.
+divided by ``rate`` (log times are unsigned 64-bit nanoseconds; a wait longer than
+:data:`LONG_WAIT_S` is announced, and SIGINT ends any wait), as serialized bytes (no
+deserialization), with the recorded QoS of each topic (its first offered profile; reliable,
+volatile, depth 10 when none is recorded). Before the first message the player waits, up to
+``wait_for_subscribers_s``, until every topic it plays has a matched subscriber, so that a
+replay loses nothing at the start; after the last one it waits for reliable subscribers to
+acknowledge everything.
 """
 
 from __future__ import annotations
@@ -23,6 +25,11 @@ from .reader import BagReader
 ACK_TIMEOUT_S = 5.0
 SETTLE_S = 0.2
 """Pause after the subscribers matched, so that their side of discovery completes too."""
+SLEEP_SLICE_S = 0.1
+"""Waits between messages are slept in slices of at most this, so SIGINT stops play
+promptly whatever the gap."""
+LONG_WAIT_S = 10.0
+"""A wait for the next message longer than this is announced on stderr."""
 
 
 
@@ -141,16 +148,25 @@ def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name
         passes = 0
         while not stop['flag'] and (passes == 0 or loop):
             passes += 1
-            t0 = None
+            t0 = prev = None
             wall0 = time.monotonic()
             for topic, log_time, _, data in reader.iter_messages(names):
                 if stop['flag']:
                     break
                 if t0 is None:
-                    t0 = log_time
-                delay = wall0 + (log_time - t0) / 1e9 / rate - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+                    t0 = prev = log_time
+                # log times are unsigned integers (ns): the differences are exact
+                due = wall0 + (log_time - t0) / 1e9 / rate
+                if due - time.monotonic() > LONG_WAIT_S:
+                    print(f'play: next message (on {topic}, log time {log_time} ns) is '
+                          f'{(log_time - prev) / 1e9:.9g} s after the previous one; waiting '
+                          f'{due - time.monotonic():.9g} s at rate {rate:g} (SIGINT stops)',
+                          file=stderr, flush=True)
+                while not stop['flag'] and (delay := due - time.monotonic()) > 0:
+                    time.sleep(min(delay, SLEEP_SLICE_S))
+                if stop['flag']:
+                    break
+                prev = log_time
                 pubs[topic].publish(data)
                 sent += 1
             if t0 is None:

@@ -76,8 +76,9 @@ _NO_TOPIC = np.uint16(0xFFFF)
 class MessageArrays:
     """A batch of messages in log-time order.
 
-    ``channel`` (uint16), ``sequence`` (uint32), ``log_time`` and ``publish_time`` (int64,
-    ns), ``offset`` and ``size`` (int64) locate each message's data in ``buf``. From
+    ``channel`` (uint16), ``sequence`` (uint32), ``log_time`` and ``publish_time`` (uint64
+    ns, as MCAP stores them: 2^64 - 1 is a legal time and sorts last), ``offset`` and ``size``
+    (int64) locate each message's data in ``buf``. From
     :class:`McapFile` the channel ids are the file's; from :class:`BagReader` they are the
     bag's topic ids (``BagReader.topic_names``).
     """
@@ -125,8 +126,9 @@ class MessageArrays:
 
 def _empty_arrays(buf: bytes = b'') -> MessageArrays:
     z = np.empty(0, dtype=np.int64)
+    t = np.empty(0, dtype=np.uint64)
     return MessageArrays(buf, np.empty(0, dtype=np.uint16), np.empty(0, dtype=np.uint32),
-                         z, z, z, z)
+                         t, t, z, z)
 
 
 def _sorted(arrays: MessageArrays) -> MessageArrays:
@@ -387,8 +389,8 @@ class McapFile:
             b''.join(m.data for m in msgs),
             np.array([m.channel_id for m in msgs], dtype=np.uint16),
             np.array([m.sequence for m in msgs], dtype=np.uint32),
-            np.array([m.log_time for m in msgs], dtype=np.uint64).astype(np.int64),
-            np.array([m.publish_time for m in msgs], dtype=np.uint64).astype(np.int64),
+            np.array([m.log_time for m in msgs], dtype=np.uint64),
+            np.array([m.publish_time for m in msgs], dtype=np.uint64),
             offsets, sizes))
         k = len(self.loose)
         self.loose.append(arrays)
@@ -514,7 +516,7 @@ class McapFile:
             return _empty_arrays(raw)
         size = heads['len'].astype(np.int64) - (_MESSAGE_HEAD.itemsize - _FRAME)
         return MessageArrays(raw, heads['channel'].copy(), heads['seq'].copy(),
-                             heads['log'].astype(np.int64), heads['pub'].astype(np.int64),
+                             heads['log'].astype(np.uint64), heads['pub'].astype(np.uint64),
                              start + _MESSAGE_HEAD.itemsize, size)
 
     def stats(self) -> _Stats:
@@ -842,7 +844,7 @@ class BagReader:
             else:
                 out, rest = [], []
                 for p in pending:
-                    k = int(np.searchsorted(p.log_time, horizon, side='left'))
+                    k = int(np.searchsorted(p.log_time, np.uint64(horizon), side='left'))
                     if k == len(p):
                         out.append(p)
                     else:
