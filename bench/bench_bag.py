@@ -180,7 +180,7 @@ def record_bench(work: Path, seconds: float) -> dict:
     sent = json.loads(pub.stdout.strip().splitlines()[-1])
     from hybrid_robot_dynamics.bag.reader import BagReader
     with BagReader(bag) as r:
-        counts = {t: i.message_count for t, i in r.topics.items()}
+        counts = {i.name: i.message_count for i in r.topics}
     drops = sum(sent['sent_per_topic'] - counts.get(t, 0)
                 for t in ('/bench_a', '/bench_b', '/bench_c'))
     return {'sent_per_topic': sent['sent_per_topic'], 'recorded': counts, 'drops': drops,

@@ -147,7 +147,7 @@ def test_flushed_chunks_survive_a_crash(tmp_path):
     # without metadata.yaml too (the recorder died before its first flush wrote it)
     os.remove(snap / 'metadata.yaml')
     with BagReader(snap) as r:
-        assert r.topics['/chatter'].message_count == 45
+        assert r.topic('/chatter').message_count == 45
     # the mcap library reads every message in its linear (non-seeking) mode, then reports
     # the missing end of the file
     from mcap.exceptions import EndOfFile

@@ -89,8 +89,8 @@ def test_every_writer_option_reads_back(tmp_path, chunked, summary, statistics, 
                        statistics=statistics, indexes=indexes, compression=compression)
     got, r = _ours(f)
     assert got == msgs
-    assert {n: t.message_count for n, t in r.topics.items()} == _counts(msgs)
-    assert {t.type for t in r.topics.values()} == {'std_msgs/msg/String'}
+    assert {t.name: t.message_count for t in r.topics} == _counts(msgs)
+    assert {t.type for t in r.topics} == {'std_msgs/msg/String'}
     assert r.warnings == [] and r.finalised
     assert r.time_range() == (msgs[0][1], msgs[-1][1])
     with open(f, 'rb') as fh:
@@ -122,7 +122,7 @@ def test_info_when_the_summary_repeats_only_channels_or_only_schemas(tmp_path, c
                        repeat_schemas=schemas)
     got, r = _ours(f)
     assert got == msgs
-    assert {n: (t.type, t.message_count) for n, t in r.topics.items()} == {
+    assert {t.name: (t.type, t.message_count) for t in r.topics} == {
         '/a': ('std_msgs/msg/String', 15), '/b': ('std_msgs/msg/String', 15)}
 
 
@@ -273,7 +273,7 @@ def test_service_events_are_listed_as_services(tmp_path):
     f = _write_library(tmp_path / 'srv.mcap', msgs, type_names={
         '/add_two_ints/_service_event': 'example_interfaces/srv/AddTwoInts_Event'})
     with BagReader(f) as r:
-        assert list(r.topics) == ['/chatter'] and list(r.services) == [
+        assert [t.name for t in r.topics] == ['/chatter'] and [t.name for t in r.services] == [
             '/add_two_ints/_service_event']
     p = run_cli('info', f, env=UTC)
     assert p.returncode == 0, p.stderr
@@ -578,7 +578,7 @@ def test_channels_first_defined_inside_later_chunks(tmp_path):
         w.finish()
     got, r = _ours(f)
     assert got == msgs
-    assert {n: t.message_count for n, t in r.topics.items()} == {'/a': 20, '/b': 20}
+    assert {t.name: t.message_count for t in r.topics} == {'/a': 20, '/b': 20}
     assert _ours(f, ['/b'])[0] == [m for m in msgs if m[0] == '/b']
 
 

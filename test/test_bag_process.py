@@ -67,7 +67,7 @@ def test_process_equals_node_path(general_bag, tmp_path):
     assert states['stamp_ns'].tolist() == stamps.tolist()
     assert set(states['name']) == {tuple(f'actuator_{c}' for c in 'ABCDEF')}
     with BagReader(tmp_path / 'out') as r:
-        assert {t: i.message_count for t, i in r.topics.items()} == {
+        assert {i.name: i.message_count for i in r.topics} == {
             '/actuator_forces': 301, '/actuator_powers': 301, '/actuator_states': 301,
             '/lock_torque': 301}
         assert r.topic('/lock_torque').type == 'geometry_msgs/msg/WrenchStamped'

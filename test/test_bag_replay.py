@@ -68,7 +68,7 @@ def _raw(bag, topic):
 
 def test_fixture_holds_setpoints_and_node_outputs():
     with BagReader(FIXTURE) as r:
-        assert {t: i.message_count for t, i in r.topics.items()} == {
+        assert {i.name: i.message_count for i in r.topics} == {
             '/setpoint': N, '/actuator_forces': N, '/actuator_powers': N,
             '/actuator_states': N, '/lock_torque': N}
         assert r.finalised

@@ -67,8 +67,8 @@ def info_text(path: str | os.PathLike, warnings: list | None = None) -> str:
         else:           # one file: rosbag2's MCAP plugin shows the path as given
             names = [str(path)]
         start, end = bag.time_range()
-        topics = list(bag.topics.values())
-        services = list(bag.services.values())
+        topics = bag.topics
+        services = bag.services
         count = sum(t.message_count for t in topics)
         storage = (meta.storage_identifier if meta and meta.storage_identifier else 'mcap')
         distro = meta.ros_distro if meta else ''

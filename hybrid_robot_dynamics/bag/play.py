@@ -8,6 +8,9 @@ volatile, depth 10 when none is recorded). Before the first message the player w
 ``wait_for_subscribers_s``, until every topic it plays has a matched subscriber, so that a
 replay loses nothing at the start; after the last one it waits for reliable subscribers to
 acknowledge everything.
+
+A topic name recorded with several types (two MCAP channels) is refused in one line naming the
+types and their counts (see :func:`_one_type`); the other topics play with ``--topics``.
 """
 
 from __future__ import annotations
@@ -84,20 +87,38 @@ def run_play(bag: str, *, rate: float = 1.0, loop: bool = False,
     try:
         for line in reader.warnings:
             print(f'play: warning: {line}', file=stderr, flush=True)
-        names = list(reader.declared_topics())
         if topics:
-            names = [reader.topic(t).name for t in topics]
+            names = list(dict.fromkeys(_one_type(reader, t).name for t in topics))
+        else:
+            names = list(dict.fromkeys(t.name for t in reader.declared_topics()))
+            for name in names:
+                _one_type(reader, name)
         resolved = {}
         for src, dst in remaps.items():
-            try:
-                resolved[reader.topic(src).name] = dst
-            except TopicError:
-                raise TopicError(f'{bag}: --remap {src}: no such topic in the bag') from None
+            found = reader.topics_named(src)
+            if not found:
+                raise TopicError(f'{bag}: --remap {src}: no such topic in the bag')
+            resolved[found[0].name] = dst
         remaps = resolved
         return _play(reader, names, rate, loop, remaps, wait_for_subscribers_s,
                      max(1, min_subscribers), stderr, node_name)
     finally:
         reader.close()
+
+
+def _one_type(reader, name: str):
+    """The topic ``name``, which must have one type in the bag. A name recorded with several
+    types is refused: ``ros2 bag play`` (Jazzy) creates one publisher per topic name, of the
+    first type it lists, and publishes every message of that name on it, the other types'
+    bytes included; and one DDS participant cannot offer one topic with two types."""
+    try:
+        return reader.topic(name)
+    except TopicError as err:
+        if len(reader.topics_named(name)) < 2:
+            raise
+        raise TopicError(f'{err}; play publishes each topic with one type (ros2 bag play '
+                         'would publish them all with the first), so it refuses this topic: '
+                         'leave it out with --topics') from None
 
 
 def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name) -> int:

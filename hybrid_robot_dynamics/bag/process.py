@@ -8,7 +8,9 @@ library, and writes a bag of the node's output topics (``/actuator_forces``,
 log time, the JointState and the WrenchStamped stamped with the setpoint's ``header.stamp``.
 The output is written under a temporary name beside the target and renamed at the end, so a
 failed run leaves nothing at the output path. Rejected setpoints are counted and reported; the
-rest are processed.
+rest are processed. Only the setpoint type is decoded: where the setpoint topic's name was
+recorded with other types too (other MCAP channels), their messages are counted and reported
+as left out.
 
 Limits (``limits.*``) are handled as the node does by ``limits.on_violation``: ``reject``
 counts a sample beyond a limit as rejected (reason: the violation's ``describe()``);
@@ -103,6 +105,8 @@ class ProcessReport:
     first_clamped: list = field(default_factory=list)
     seconds: float = 0.0
     csv: str | None = None
+    left_out: dict = field(default_factory=dict)
+    """Messages of other types on the setpoint topic's name (type -> count), not decoded."""
 
     def summary(self) -> str:
         rate = self.total / self.seconds if self.seconds > 0 else float('inf')
@@ -112,6 +116,10 @@ class ProcessReport:
         if self.rejected:
             lines.append(f'rejected {self.rejected} setpoint(s); first: ' + '; '.join(
                 f'#{i}: {r}' for i, r in self.first_rejections))
+        for type_name, n in self.left_out.items():
+            lines.append(f'left out {n} message(s) of type {type_name} on {self.topic}: the '
+                         'topic name was recorded with that type too; only '
+                         f'{interface.SETPOINT.type} is decoded')
         if self.clamped:
             lines.append(f'clamped the forces of {self.clamped} setpoint(s) to the limits '
                          '(limits.on_violation: clamp); first: ' + '; '.join(
@@ -284,7 +292,10 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
                            create=False)
         try:
             enc = OutputEncoder(writer, base_frame)
-            bar = Progress(reader.expected_count(topic.name), stderr, progress)
+            bar = Progress(reader.expected_count(topic), stderr, progress)
+            # the setpoint topic's name recorded with other types too: their channels are
+            # read only to count what is left out (never decoded)
+            others = [t for t in reader.topics_named(topic.name) if t.id != topic.id]
             table = [] if csv else None
             pending: list = []
             pending_n = 0
@@ -315,7 +326,14 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
                 if table is not None:
                     table.append((good.stamp_ns, res))
 
-            for _, arrays in reader.iter_chunks([topic.name]):
+            for _, arrays in reader.iter_chunks([topic, *others]):
+                if others and len(arrays):
+                    mine = arrays.channel == topic.id
+                    for o in others:
+                        n_other = int(np.count_nonzero(arrays.channel == o.id))
+                        if n_other:
+                            report.left_out[o.type] = report.left_out.get(o.type, 0) + n_other
+                    arrays = arrays.select(mine)
                 if not len(arrays):
                     continue
                 sp, rej = decode_setpoints(arrays, index, model.h, base_frame, max_points)

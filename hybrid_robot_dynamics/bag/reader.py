@@ -665,33 +665,53 @@ class BagReader:
 
     # -- topics ------------------------------------------------------------------------------
     def _build_topics(self) -> None:
-        meta = {t.name: t for t in self.metadata.topics} if self.metadata else {}
+        """One :class:`TopicInfo` per (name, type): two channels of one topic name with two
+        types stay two topics (rosbag2 lists MCAP channels that way), channels of one name and
+        type in several files are one. ``metadata.yaml``'s entries come first, in its order."""
         old = getattr(self, '_all', {})
-        self._all: dict[str, TopicInfo] = dict(old)   # known topics keep their ids
-        for name, m in meta.items():
-            if name in old:
-                continue
-            self._all[name] = TopicInfo(name, m.type, m.serialization_format,
-                                        m.offered_qos_profiles, m.type_description_hash,
-                                        reader=self)
+        self._all: dict[tuple[str, str], TopicInfo] = dict(old)   # known topics keep ids
+        if self.metadata:
+            for m in self.metadata.topics:
+                key = (m.name, m.type)
+                if key not in self._all:
+                    self._all[key] = TopicInfo(m.name, m.type, m.serialization_format,
+                                               m.offered_qos_profiles, m.type_description_hash,
+                                               reader=self)
         self._luts: list[np.ndarray] = []
-        present = set()
         for f in self.files:
             lut = np.full(65536, _NO_TOPIC, dtype=np.uint16)
             for cid, ch in sorted(f.channels.items()):
-                info = self._all.get(ch.topic)
-                if info is None:
-                    schema = f.schemas.get(ch.schema_id)
-                    info = self._all[ch.topic] = TopicInfo(
-                        ch.topic, schema.name if schema else '', ch.message_encoding,
-                        _channel_qos(ch), ch.metadata.get('topic_type_hash', ''), reader=self)
-                present.add(ch.topic)
-                lut[cid] = list(self._all).index(ch.topic)
+                schema = f.schemas.get(ch.schema_id)
+                key = self._channel_key(ch.topic, schema.name if schema else '')
+                if key not in self._all:
+                    self._all[key] = TopicInfo(
+                        ch.topic, key[1], ch.message_encoding, _channel_qos(ch),
+                        ch.metadata.get('topic_type_hash', ''), reader=self)
+                lut[cid] = list(self._all).index(key)
             self._luts.append(lut)
+        self._by_name: dict[str, list[TopicInfo]] = {}
         for k, info in enumerate(self._all.values()):
             info.id = k
-        self.topic_names = list(self._all)
-        self._by_key = {_absolute(n): n for n in self._all}
+            self._by_name.setdefault(_absolute(info.name), []).append(info)
+        self.topic_names = [info.name for info in self._all.values()]
+
+    def _channel_key(self, topic: str, type_name: str) -> tuple[str, str]:
+        """The (name, type) a channel belongs to: its own, or a known topic of that name whose
+        type is the same once normalised (``pkg/Type`` = ``pkg/msg/Type``); a channel without
+        a schema joins the one known topic of its name."""
+        key = (topic, type_name)
+        if key in self._all:
+            return key
+        same = [k for k in self._all if k[0] == topic]
+        if not type_name:
+            return same[0] if len(same) == 1 else key
+        for k in same:
+            try:
+                if _normalized_type(k[1]) == _normalized_type(type_name):
+                    return k
+            except ValueError:
+                continue
+        return key
 
     def _count(self) -> None:
         if self._counted:
@@ -704,38 +724,40 @@ class BagReader:
         for info in self._all.values():
             info.count = 0
         self.start_ns = self.end_ns = None
+        infos = list(self._all.values())
         for f, lut, st in zip(self.files, self._luts, stats):
             for cid, n in st.counts.items():
                 tid = int(lut[cid])
                 if tid == _NO_TOPIC:
                     raise f._err(f'corrupt MCAP: {n} message(s) on channel {cid}, which no '
                                  'Channel record defines')
-                self._all[self.topic_names[tid]].count += n
+                infos[tid].count += n
             for t in (st.start, st.end):
                 if t is not None:
                     self.start_ns = t if self.start_ns is None else min(self.start_ns, t)
                     self.end_ns = t if self.end_ns is None else max(self.end_ns, t)
 
-    def declared_topics(self) -> dict[str, TopicInfo]:
+    def declared_topics(self) -> list[TopicInfo]:
         """The topics without the service-event topics, without reading the messages
         (``message_count`` is filled only once :attr:`topics` was asked for)."""
-        return {n: t for n, t in self._all.items() if not t.is_service_event}
+        return [t for t in self._all.values() if not t.is_service_event]
 
     @property
-    def all_topics(self) -> dict[str, TopicInfo]:
-        """Every topic, service-event topics included, with counts from the messages."""
+    def all_topics(self) -> list[TopicInfo]:
+        """Every topic (one per name and type), service-event topics included, with counts
+        from the messages."""
         self._count()
-        return dict(self._all)
+        return list(self._all.values())
 
     @property
-    def topics(self) -> dict[str, TopicInfo]:
+    def topics(self) -> list[TopicInfo]:
         """The topics without the service-event topics, with counts from the messages."""
-        return {n: t for n, t in self.all_topics.items() if not t.is_service_event}
+        return [t for t in self.all_topics if not t.is_service_event]
 
     @property
-    def services(self) -> dict[str, TopicInfo]:
+    def services(self) -> list[TopicInfo]:
         """The service-event topics."""
-        return {n: t for n, t in self.all_topics.items() if t.is_service_event}
+        return [t for t in self.all_topics if t.is_service_event]
 
     def time_range(self) -> tuple[int, int]:
         """(first, last) log time of all messages, ns ((0, 0) for none)."""
@@ -744,13 +766,13 @@ class BagReader:
             return 0, 0
         return self.start_ns, self.end_ns
 
-    def expected_count(self, name: str) -> int:
+    def expected_count(self, topic: 'TopicInfo | str') -> int:
         """The count of a topic from ``metadata.yaml`` or the MCAP statistics, without reading
         the messages (for a progress bar; 0 when unknown)."""
-        info = self._all[self.topic(name).name]
+        info = topic if isinstance(topic, TopicInfo) else self.topic(topic)
         if self.metadata:
             for t in self.metadata.topics:
-                if t.name == info.name:
+                if (t.name, t.type) == (info.name, info.type):
                     return t.message_count
         total = 0
         for f, lut in zip(self.files, self._luts):
@@ -759,20 +781,30 @@ class BagReader:
                              if cid < 65536 and int(lut[cid]) == info.id)
         return total
 
+    def topics_named(self, name: str) -> list[TopicInfo]:
+        """The topics (one per type) of the name ``name`` (``/x`` and ``x`` are the same)."""
+        return list(self._by_name.get(_absolute(name), []))
+
     def topic(self, name: str, type_name: str | None = None) -> TopicInfo:
         """The topic ``name``; ``/x`` and ``x`` name the same topic whichever way it was
-        recorded. Checks its type if given."""
-        key = self._by_key.get(_absolute(name))
-        if key is None:
+        recorded. With ``type_name``, the topic of that name and type; without, the name must
+        have one type in the bag (:class:`TopicError` naming the types otherwise)."""
+        found = self.topics_named(name)
+        if not found:
             have = ', '.join(f'{t.name} ({t.type}, {t.message_count})'
-                             for t in self.topics.values()) or 'none'
+                             for t in self.topics) or 'none'
             raise TopicError(f'{self.path}: no topic {_absolute(cut(name))} in the bag; its '
                              f'topics: {cut(have, 1000)}')
-        info = self._all[key]
-        if type_name is not None and info.type != type_name:
-            raise TopicError(f'{self.path}: topic {info.name} has type {info.type}, expected '
-                             f'{type_name}')
-        return info
+        if type_name is not None:
+            for info in found:
+                if info.type == type_name:
+                    return info
+            raise TopicError(f'{self.path}: topic {found[0].name} has type '
+                             f'{_types_text(found)}, expected {type_name}')
+        if len(found) > 1:
+            raise TopicError(f'{self.path}: topic {found[0].name} carries {len(found)} types '
+                             f'in the bag: {_types_text(found, counts=True)}')
+        return found[0]
 
     # -- messages ----------------------------------------------------------------------------
     def _load(self, ref: ChunkRef) -> MessageArrays:
@@ -795,16 +827,17 @@ class BagReader:
         return MessageArrays(arrays.buf, tid, arrays.sequence, arrays.log_time,
                              arrays.publish_time, arrays.offset, arrays.size)
 
-    def iter_chunks(self, topics: Sequence[str] | None = None
+    def iter_chunks(self, topics: 'Sequence[str | TopicInfo] | None' = None
                     ) -> Iterator[tuple[McapFile | None, MessageArrays]]:
-        """Batches of messages of the given topics (all if None) in log-time order across
-        files and chunks: ``(file, arrays)``, ``file`` None for a batch merged from several
-        files; ``arrays.channel`` holds topic ids (:attr:`topic_names`)."""
+        """Batches of messages of the given topics (all if None; a name must have one type,
+        a :class:`TopicInfo` names one type) in log-time order across files and chunks:
+        ``(file, arrays)``, ``file`` None for a batch merged from several files;
+        ``arrays.channel`` holds topic ids (:attr:`topic_names`)."""
         want = None
         if topics is not None:
             want = np.zeros(65536, dtype=bool)
             for t in topics:
-                want[self.topic(t).id] = True
+                want[(t if isinstance(t, TopicInfo) else self.topic(t)).id] = True
         refs = []
         for f, lut in zip(self.files, self._luts):
             for ref in f.chunks:
@@ -857,7 +890,7 @@ class BagReader:
             src = self.files[refs[0].file] if len(self.files) == 1 else None
             yield src, _concat(out)
 
-    def iter_messages(self, topics: Sequence[str] | None = None
+    def iter_messages(self, topics: 'Sequence[str | TopicInfo] | None' = None
                       ) -> Iterator[tuple[str, int, int, bytes]]:
         """(topic, log_time, publish_time, data) in log-time order across files and
         chunks."""
@@ -868,6 +901,21 @@ class BagReader:
                                            arrays.publish_time.tolist(),
                                            arrays.offset.tolist(), arrays.size.tolist()):
                 yield names[cid], log, pub, buf[o:o + n]
+
+
+def _types_text(found: list, counts: bool = False) -> str:
+    return ', '.join(f'{t.type or "(no schema)"}' + (f' ({t.message_count} messages)'
+                                                      if counts else '') for t in found)
+
+
+def _normalized_type(type_name: str) -> str:
+    """``pkg/Type`` and ``pkg/msg/Type`` as one spelling (no lookup: names are compared)."""
+    parts = type_name.split('/')
+    if len(parts) == 2:
+        return f'{parts[0]}/msg/{parts[1]}'
+    if len(parts) == 3:
+        return type_name
+    raise ValueError(type_name)
 
 
 def _channel_qos(ch: Channel) -> list:

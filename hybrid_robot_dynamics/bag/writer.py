@@ -459,7 +459,7 @@ class BagWriter:
         except OSError as err:
             raise BagError(f'{self.bag_dir / self.file_name}: cannot create: '
                            f'{err.strerror}') from err
-        self.topics: dict[str, Topic] = {}
+        self.topics: dict[tuple[str, str], Topic] = {}   # by (name, type)
         self._schema_ids: dict[str, int] = {}
         self._flushed = self._snapshot()
         self._reserve = None
@@ -491,10 +491,12 @@ class BagWriter:
                   *, definition: str | None = None, type_hash: str | None = None,
                   serialization_format: str = 'cdr') -> Topic:
         """Register a topic (``type_name`` ``pkg/msg/Type``); the schema text and hash come
-        from the installed interface files (through the ament index) unless given."""
-        if name in self.topics:
-            return self.topics[name]
+        from the installed interface files (through the ament index) unless given. A name
+        registered again with another type gets a channel of its own (as MCAP allows; rosbag2
+        lists each channel), with the same type it is the same topic."""
         type_name = msgdefs.normalize_type(type_name)
+        if (name, type_name) in self.topics:
+            return self.topics[(name, type_name)]
         sid = self._schema_ids.get(type_name)
         if sid is None:
             text = definition if definition is not None else msgdefs.message_definition(
@@ -508,7 +510,7 @@ class BagWriter:
             'topic_type_hash': thash})
         topic = Topic(cid, layout.TopicMetadata(name, type_name, 0, serialization_format,
                                                 profiles, thash))
-        self.topics[name] = topic
+        self.topics[(name, type_name)] = topic
         return topic
 
     def write(self, topic: Topic, log_time: int, data: bytes,
@@ -569,12 +571,11 @@ class BagWriter:
         from .reader import McapFile
         counts: dict[int, int] = {}
         start = end = None
-        with McapFile(self.path) as f:
+        with McapFile(self.path) as f:     # this writer's file: its channel ids
             st = f.stats()
-            by_topic = {ch.topic: st.counts.get(cid, 0) for cid, ch in f.channels.items()}
             start, end = st.start, st.end
         for t in self.topics.values():
-            counts[t.channel_id] = by_topic.get(t.meta.name, 0)
+            counts[t.channel_id] = st.counts.get(t.channel_id, 0)
         total = sum(counts.values())
         meta = self.metadata((counts, total, start or 0, end or 0))
         layout.write_metadata(self.bag_dir, meta)
