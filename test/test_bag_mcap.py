@@ -282,13 +282,16 @@ def test_service_events_are_listed_as_services(tmp_path):
     assert [ln for ln in lines if 'Topic:' in ln] == [
         'Topic information: Topic: /chatter | Type: std_msgs/msg/String | Count: 6 | '
         'Serialization Format: cdr']
-    assert lines[-2:] == [
+    assert lines[-3:] == [     # and the blank line Jazzy ends with when it lists services
         'Service:           1',
         'Service information: Service: /add_two_ints | Type: '
-        'example_interfaces/srv/AddTwoInts | Event Count: 6 | Serialization Format: cdr']
+        'example_interfaces/srv/AddTwoInts | Event Count: 6 | Serialization Format: cdr', '']
+    assert p.stdout.endswith('cdr\n\n')
 
 
-def test_start_and_duration_come_from_the_data_not_the_statistics(tmp_path):
+def test_one_file_shows_its_statistics_record_and_warns_where_the_messages_differ(tmp_path):
+    """As rosbag2's MCAP plugin, info shows a file's Statistics record (here overwritten with
+    start 5 and end 7); one warning line gives the messages' own start and duration."""
     msgs = _messages(30, t0=1_700_000_000_000_000_000)
     f = _write_library(tmp_path / 'stats.mcap', msgs)
     data = bytearray(f.read_bytes())
@@ -306,8 +309,13 @@ def test_start_and_duration_come_from_the_data_not_the_statistics(tmp_path):
     p = run_cli('info', g, env=UTC)
     assert p.returncode == 0, p.stderr
     dur = msgs[-1][1] - msgs[0][1]
-    assert f'Duration:          {dur // 10**9}.{dur % 10**9:09d}s' in p.stdout
-    assert 'Start:             Nov 14 2023 22:13:20.000000000 (1700000000.000000000)' in p.stdout
+    assert 'Duration:          0.000000002s\n' in p.stdout
+    assert 'Start:             Jan  1 1970 00:00:00.000000005 (0.000000005)\n' in p.stdout
+    (line,) = p.stderr.splitlines()
+    assert f'starting_time 5 ns (the messages: {msgs[0][1]} ns)' in line, line
+    assert f'duration 2 ns (the messages: {dur} ns)' in line, line
+    with BagReader(g) as r:     # process and play read the messages themselves
+        assert r.time_range() == (msgs[0][1], msgs[-1][1])
 
 
 def _meta_yaml(version, files, topic='/setpoint', count=30, qos_depth=10):
@@ -416,13 +424,20 @@ def test_metadata_listing_a_file_twice_reads_it_once(tmp_path):
 
 
 def test_rosbag2_compressed_bags_are_refused_in_one_line(tmp_path):
+    """process refuses a compressed bag in one line; info prints its metadata.yaml, as
+    Jazzy does (it does not open the files), and says it did not check them."""
     stamps, state = general_setpoints(10)
     bag = write_setpoint_bag(tmp_path / 'z', stamps, state)
     text = _meta_yaml(9, ['z_0.mcap']).replace("compression_format: ''",
                                                 'compression_format: zstd').replace(
         "compression_mode: ''", 'compression_mode: FILE')
     (bag / 'metadata.yaml').write_text(text)
-    assert_one_line_error(run_cli('info', bag), 'compressed bag', "'zstd'", "'FILE'")
+    assert_one_line_error(run_cli('process', bag, '-o', tmp_path / 'o'), 'compressed bag',
+                          "'zstd'", "'FILE'")
+    p = run_cli('info', bag)
+    assert p.returncode == 0 and 'Messages:          30\n' in p.stdout
+    (line,) = p.stderr.splitlines()
+    assert 'not checked' in line and 'compressed bag' in line and "'zstd'" in line
 
 
 def test_metadata_paths_outside_the_bag_are_refused(tmp_path):

@@ -123,7 +123,7 @@ def _info(args) -> int:
         text = info.info_text(args.bag, warnings)
         for line in warnings:
             print(f'warning: {line}', file=sys.stderr)
-        print(text)
+        sys.stdout.write(text)
     except ERRORS as err:
         raise _cli_error(err) from err
     return 0

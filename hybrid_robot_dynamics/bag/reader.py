@@ -35,6 +35,7 @@ from __future__ import annotations
 import io
 import os
 import struct
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
@@ -61,6 +62,8 @@ corruption instead of an allocation."""
 LOOSE_BATCH = 4096
 """Messages outside chunks (an unchunked file) are grouped into batches of this many."""
 SERVICE_EVENT_SUFFIX = '/_service_event'
+ROSBAG2_RECORDS = 64
+"""How many ``rosbag2`` Metadata records of a file are kept (the last ones count)."""
 
 _MESSAGE_HEAD = np.dtype([('op', 'u1'), ('len', '<u8'), ('channel', '<u2'), ('seq', '<u4'),
                           ('log', '<u8'), ('pub', '<u8')])
@@ -206,6 +209,14 @@ class McapFile:
         self.chunks: list[ChunkRef] = []
         self.loose: list[MessageArrays] = []
         self.metadata: dict[str, dict] = {}
+        self.rosbag2_records: deque[dict] = deque(maxlen=ROSBAG2_RECORDS)
+        """The ``rosbag2`` Metadata records in file (summary index) order, the last
+        :data:`ROSBAG2_RECORDS` of them."""
+        self.summary = None
+        """The summary section as the ``mcap`` library reads it (None: none readable)."""
+        self.channel_pos: dict[int, tuple[int, int]] = {}
+        """Where each channel's first Channel record was met: (file offset, -1) at the top
+        level, (chunk offset, offset inside the chunk) inside a chunk."""
         self.statistics: Statistics | None = None
         self.profile = ''
         self.library = ''
@@ -300,6 +311,7 @@ class McapFile:
             return False
         if summary is None:
             return False
+        self.summary = summary
         end = footer.summary_start
         bad = [ci for ci in summary.chunk_indexes
                if not 0 < ci.chunk_start_offset < ci.chunk_start_offset + ci.chunk_length <= end]
@@ -321,7 +333,7 @@ class McapFile:
         try:
             self._fh.seek(0)
             for rec in SeekingReader(self._fh, record_size_limit=RECORD_LIMIT).iter_metadata():
-                self.metadata[rec.name] = dict(rec.metadata)
+                self._add_metadata(rec)
         except (McapError, struct.error, ValueError, UnicodeDecodeError, StopIteration):
             self._warn('unreadable MCAP metadata records; ignored')
         return True
@@ -365,13 +377,14 @@ class McapFile:
                 self.schemas.setdefault(rec.id, rec)
             elif isinstance(rec, Channel):
                 self.channels.setdefault(rec.id, rec)
+                self._seen_channel(rec.id, (pos, -1))
             elif isinstance(rec, Message):
                 loose.append(rec)
                 if len(loose) >= LOOSE_BATCH:
                     self._add_loose(loose)
                     loose = []
             elif isinstance(rec, Metadata):
-                self.metadata[rec.name] = dict(rec.metadata)
+                self._add_metadata(rec)
             elif isinstance(rec, Statistics):
                 self.statistics = rec
             elif isinstance(rec, Footer):
@@ -455,7 +468,17 @@ class McapFile:
             st.add(arrays)
         return arrays
 
-    def _register(self, op: int, body: bytes, where: int) -> None:
+    def _add_metadata(self, rec: Metadata) -> None:
+        self.metadata[rec.name] = dict(rec.metadata)
+        if rec.name == 'rosbag2':
+            self.rosbag2_records.append(dict(rec.metadata))
+
+    def _seen_channel(self, cid: int, where: tuple[int, int]) -> None:
+        old = self.channel_pos.get(cid)
+        if old is None or where < old:
+            self.channel_pos[cid] = where
+
+    def _register(self, op: int, body: bytes, where: int, inner: int = 0) -> None:
         try:
             stream = ReadDataStream(io.BytesIO(body))
             if op == Opcode.SCHEMA:
@@ -464,6 +487,7 @@ class McapFile:
             else:
                 c = Channel.read(stream)
                 self.channels.setdefault(c.id, c)
+                self._seen_channel(c.id, (where, inner))
         except (McapError, struct.error, ValueError, UnicodeDecodeError) as err:
             raise self._err(f'corrupt MCAP: bad {Opcode(op).name.title()} record in the chunk '
                             f'at byte {where}') from err
@@ -503,7 +527,7 @@ class McapFile:
                             break
                 singles.append(pos)
             elif op == schema or op == channel:
-                self._register(op, raw[pos + _FRAME:nxt], where)
+                self._register(op, raw[pos + _FRAME:nxt], where, pos)
             pos = nxt
         if block is not None:     # the first Message and every record after it: one size
             first, stride, heads = block
@@ -603,7 +627,9 @@ class BagReader:
     """A rosbag2 bag (see the module docstring). Raises :class:`BagNotFoundError` or
     :class:`BagFormatError`. :attr:`warnings` holds one line per damage stepped over."""
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, metadata: layout.BagMetadata | None = None):
+        """``metadata``: the bag directory's ``metadata.yaml`` when the caller has read it
+        already (it is read here otherwise)."""
         self.path = Path(path)
         self.metadata: layout.BagMetadata | None = None
         self.warnings: list[str] = []
@@ -611,7 +637,7 @@ class BagReader:
             raise BagNotFoundError(f'{self.path}: no such bag (no file or directory)')
         if self.path.is_dir():
             if (self.path / layout.METADATA_NAME).is_file():
-                self.metadata = layout.read_metadata(self.path)
+                self.metadata = metadata or layout.read_metadata(self.path)
                 if self.metadata.storage_identifier not in ('mcap', ''):
                     raise BagFormatError(
                         f'{self.path}: storage {cut(self.metadata.storage_identifier)!r} is '
