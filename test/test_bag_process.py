@@ -385,8 +385,7 @@ def test_node_parameters_on_the_command_line(general_bag, tmp_path):
                 '--base-frame', 'odom')
     assert_one_line_error(p, '--base-frame', 'base_frame')
     p = run_cli('process', bag, '-o', tmp_path / 'o3', '-p', 'base_frame:=map')
-    assert p.returncode == 0 and 'processed 0 of 301' in p.stdout
-    assert "header.frame_id: expected 'map'" in p.stderr
+    assert_one_line_error(p, 'all 301 setpoints', "header.frame_id: expected 'map'")
     params = tmp_path / 'p.yaml'
     params.write_text('/**:\n  ros__parameters:\n    limits:\n      max_force: [80.0]\n'
                       '      on_violation: clamp\n')
@@ -396,5 +395,34 @@ def test_node_parameters_on_the_command_line(general_bag, tmp_path):
     p = run_cli('process', bag, '-o', tmp_path / 'o5', '--params', params,
                 '-p', 'limits.on_violation:=reject')
     assert p.returncode == 0 and 'warning: rejected' in p.stderr, p.stderr
-    for name in ('o1', 'o2'):
+    for name in ('o1', 'o2', 'o3'):
         assert not (tmp_path / name).exists()
+
+
+@pytest.mark.parametrize('case', ['only_chunk_cut', 'no_messages', 'all_rejected'])
+def test_a_run_that_computes_nothing_fails_in_one_line(tmp_path, case):
+    """Nothing to compute is a failure: one line that says why, exit status 2, nothing at
+    the outputs (no empty bag, no header-only CSV)."""
+    stamps, state = general_setpoints(30)
+    if case == 'no_messages':
+        w = BagWriter(tmp_path / 'in')
+        w.add_topic('/setpoint', setpoint.SETPOINT_TYPE)
+        bag = w.close()
+        needles = ('no setpoint computed', '0 messages on /setpoint')
+    else:
+        bag = write_setpoint_bag(tmp_path / 'in', stamps, state)
+        needles = ('no setpoint computed',)
+        if case == 'only_chunk_cut':
+            f = bag / 'in_0.mcap'
+            data = f.read_bytes()
+            with BagReader(bag) as r:
+                (ref,) = r.files[0].chunks
+            f.write_bytes(data[:ref.offset + 200])        # inside its only chunk
+            needles += ('0 messages on /setpoint', 'metadata.yaml lists 30',
+                        'truncated MCAP')
+        else:
+            needles += ('all 30 setpoints on /setpoint were rejected', '#0: header.frame_id')
+    args = ['-p', 'base_frame:=map'] if case == 'all_rejected' else []
+    p = run_cli('process', bag, '-o', tmp_path / 'out', '--csv', tmp_path / 'o.csv', *args)
+    assert_one_line_error(p, str(bag), *needles)
+    assert sorted(os.listdir(tmp_path)) == ['in'], os.listdir(tmp_path)

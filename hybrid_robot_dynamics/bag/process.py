@@ -2,13 +2,14 @@
 
 Reads the setpoint topic without DDS and without rclpy (the setpoint codec,
 :mod:`..codec.setpoint`: numpy in bulk, the same decoding and checks as the node), computes
-all outputs with the batch
-library, and writes a bag of the node's output topics (``/actuator_forces``,
-``/actuator_powers``, ``/actuator_states``, ``/lock_torque``), each message at its setpoint's
-log time, the JointState and the WrenchStamped stamped with the setpoint's ``header.stamp``.
-The output is written under a temporary name beside the target and renamed at the end, so a
-failed run leaves nothing at the output path. Rejected setpoints are counted and reported; the
-rest are processed. Only the setpoint type is decoded: where the setpoint topic's name was
+all outputs with the batch library, and writes a bag of the node's output topics
+(``/actuator_forces``, ``/actuator_powers``, ``/actuator_states``, ``/lock_torque``), each
+message at its setpoint's log time, the JointState and the WrenchStamped stamped with the
+setpoint's ``header.stamp``. The output is written under a temporary name beside the target
+and renamed at the end, so a failed run leaves nothing at the output path; a run that
+computes no setpoint (none in the bag, a bag cut off inside its only chunk, every setpoint
+rejected) is a failure that says why. Rejected setpoints are counted and reported; the rest
+are processed. Only the setpoint type is decoded: where the setpoint topic's name was
 recorded with other types too (other MCAP channels), their messages are counted and reported
 as left out.
 
@@ -40,7 +41,7 @@ from ..errors import HybridRobotError
 from ..limits import check_limits, clamp_forces, has_limits
 from ..model import RobotModel
 from ..params import spec as param_spec
-from .errors import BagExistsError
+from .errors import BagError, BagExistsError
 from .reader import BagReader
 from .writer import MESSAGE_OPCODE, BagWriter, message_block_dtype
 
@@ -283,8 +284,9 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
         raise BagExistsError(f'{csv}: is a directory')
     with BagReader(bag) as reader, contextlib.ExitStack() as outputs:
         topic = reader.topic(setpoint_topic, interface.SETPOINT.type)
-        for line in reader.warnings:
-            print(f'warning: {line}', file=stderr, flush=True)
+        # the reader's warnings are printed once a setpoint was computed; a run that
+        # computes nothing fails with the first of them in its one line
+        held = list(reader.warnings)
         report = ProcessReport(str(bag), topic.name, str(target), csv=csv)
         tmp = outputs.enter_context(atomic_dir(target))
         csv_tmp = outputs.enter_context(atomic_path(csv)) if csv is not None else None
@@ -322,6 +324,10 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
                     if len(hits):
                         good = good.take(keep)
                 report.processed += len(good)
+                if report.processed and held:
+                    for line in held:
+                        print(f'warning: {line}', file=stderr, flush=True)
+                    held.clear()
                 enc.write(good.log_time, good.publish_time, good.stamp_ns, res)
                 if table is not None:
                     table.append((good.stamp_ns, res))
@@ -351,6 +357,8 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
             bar.done()
             report.first_rejections.sort()
             report.first_rejections = report.first_rejections[:MAX_REPORTED]
+            if not report.processed:
+                raise _nothing_computed(bag, reader, topic, report, held)
             if table is not None:
                 _write_csv(csv_tmp, table, csv_writer)
             writer.close()
@@ -359,6 +367,23 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
             raise
     report.seconds = time.perf_counter() - t0
     return report
+
+
+def _nothing_computed(bag, reader: BagReader, topic, report: ProcessReport,
+                      warnings: list) -> BagError:
+    """The one-line error of a run that computed no setpoint: why (no message, or every
+    setpoint rejected, with the first reasons), and the first damage the reader stepped
+    over."""
+    if report.total == 0:
+        listed = reader.expected_count(topic) if reader.metadata is not None else 0
+        why = (f'0 messages on {topic.name} in the bag\'s files'
+               + (f' (metadata.yaml lists {listed})' if listed else ''))
+    else:
+        why = (f'all {report.total} setpoints on {topic.name} were rejected; first: '
+               + '; '.join(f'#{i}: {r}' for i, r in report.first_rejections[:3]))
+    if warnings:
+        why += f'; {warnings[0]}'
+    return BagError(f'{bag}: no setpoint computed: {why}; nothing written')
 
 
 def _reject(report: ProcessReport, index: int, reason: str) -> None:
