@@ -19,7 +19,8 @@ from bag_helpers import assert_one_line_error, general_setpoints, run_cli, write
 from mcap.data_stream import RecordBuilder
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, Schema)
-from mcap.stream_reader import StreamReader
+from mcap.exceptions import EndOfFile
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC, CompressionType, IndexType, Writer
 
 from hybrid_robot_dynamics.bag import info as info_mod
@@ -204,6 +205,95 @@ def test_unknown_records_are_skipped(tmp_path):
     assert r.warnings == []
     p = run_cli('info', f)
     assert p.returncode == 0 and 'Count: 5' in p.stdout
+
+
+UNKNOWN_OPS = (0x00, 0x10, 0x42, 0x7F, 0x80, 0xFF)
+"""Opcodes the format does not define (0x00 reserved, 0x10-0x7F future, 0x80-0xFF private)."""
+
+
+def _chunk_file(path, inner: bytes) -> Path:
+    """A file of one uncompressed chunk holding the records ``inner`` (no CRC)."""
+    chunk = Chunk(compression='', data=inner, message_start_time=0, message_end_time=0,
+                  uncompressed_crc=0, uncompressed_size=len(inner))
+    path.write_bytes(MCAP0_MAGIC + _rec(Header('ros2', 'test')) + _rec(chunk)
+                     + _rec(DataEnd(0)) + _rec(Footer(0, 0, 0)) + MCAP0_MAGIC)
+    return path
+
+
+def _inner_records(rng, n: int, uniform: bool) -> tuple[list[bytes], list[Message]]:
+    schema = Schema(id=1, name='std_msgs/msg/String', encoding='ros2msg', data=b'string data')
+    chan = Channel(id=3, topic='/a', message_encoding='cdr', metadata={}, schema_id=1)
+    recs, msgs = [_rec(schema), _rec(chan)], []
+    for i in range(n):
+        if not uniform and rng.random() < 0.3:
+            op = int(rng.choice(UNKNOWN_OPS))
+            recs.append(_unknown(op, bytes(rng.integers(0, 256, int(rng.integers(0, 40)),
+                                                        dtype=np.uint8))))
+        size = 12 if uniform else int(rng.integers(0, 50))
+        m = Message(channel_id=3, log_time=100 + i, publish_time=50 + i, sequence=i,
+                    data=bytes(rng.integers(0, 256, size, dtype=np.uint8)))
+        recs.append(_rec(m))
+        msgs.append(m)
+    return recs, msgs
+
+
+def _library_chunk(path):
+    """The Messages of the file's chunk as the mcap library's in-chunk loop
+    (``mcap.stream_reader.breakup_chunk``) reads them."""
+    with open(path, 'rb') as fh:
+        for rec in StreamReader(fh, emit_chunks=True).records:
+            if isinstance(rec, Chunk):
+                return [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data)
+                        for m in breakup_chunk(rec) if isinstance(m, Message)]
+
+
+def _ours_chunk(path):
+    with McapFile(path) as f:
+        (ref,) = f.chunks
+        a = f.read_chunk(ref)
+        return [(int(a.channel[i]), int(a.sequence[i]), int(a.log_time[i]),
+                 int(a.publish_time[i]), a.data(i)) for i in range(len(a))]
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_in_chunk_loop_equals_the_library_on_unknown_records(tmp_path, seed):
+    """Inside a decompressed chunk the records are walked by the package's own loop
+    (McapFile._messages), not by the library: on chunks with records of undefined opcodes
+    between the messages (and on uniform chunks, its stride path) it reads what the
+    library's breakup_chunk reads."""
+    rng = np.random.default_rng(seed)
+    recs, msgs = _inner_records(rng, int(rng.integers(1, 60)), uniform=seed % 3 == 0)
+    f = _chunk_file(tmp_path / 'u.mcap', b''.join(recs))
+    lib = _library_chunk(f)
+    assert lib == [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data)
+                   for m in msgs]
+    assert _ours_chunk(f) == lib
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_in_chunk_loop_refuses_a_cut_record_the_library_may_read_short(tmp_path, seed):
+    """A chunk whose last record is cut (its length runs past the chunk, or fewer than the 9
+    bytes of a record head are left). The package refuses it, naming the chunk. The
+    library's breakup_chunk fails on a cut head or fixed field, but returns a cut-off
+    Message's remaining bytes as its data, and skips a cut-off unknown record, silently."""
+    rng = np.random.default_rng(100 + seed)
+    recs, msgs = _inner_records(rng, int(rng.integers(2, 30)), uniform=seed % 4 == 0)
+    whole = b''.join(recs)
+    last = len(recs[-1])
+    cut = len(whole) - last + int(rng.integers(1, last))      # inside the last record
+    f = _chunk_file(tmp_path / 'c.mcap', whole[:cut])
+    try:
+        lib = _library_chunk(f)
+    except (struct.error, EndOfFile, ValueError):
+        lib = None
+    if lib is not None:           # the library read it: every message but the last intact
+        want = [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data)
+                for m in msgs]
+        assert lib[:len(msgs) - 1] == want[:-1]
+        assert len(lib) == len(msgs) and len(lib[-1][4]) < len(msgs[-1].data)
+    with pytest.raises(BagFormatError, match=r'chunk at byte \d+'):
+        _ours_chunk(f)
+    assert_one_line_error(run_cli('info', f), 'c.mcap', 'chunk at byte')
 
 
 def test_corrupt_unchunked_file_with_a_data_crc_is_detected(tmp_path):

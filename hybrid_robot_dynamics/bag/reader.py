@@ -2,16 +2,22 @@
 Message records of each chunk in bulk with numpy.
 
 What the ``mcap`` library does here (``mcap.stream_reader``, ``mcap.reader``,
-``mcap.records``): the magic, every record other than Message (Header, Footer, the summary,
-Schema, Channel, Chunk, Chunk Index, Statistics, Metadata, Data End), chunk decompression and
-the chunk and data-section CRCs, skipping records it does not know, and noticing a file that
-ends in the middle of a record.
+``mcap.records``): the magic; the records of the file's top level (Header, Footer, the
+summary, Chunk, Chunk Index, Statistics, Metadata, Data End, and Schema, Channel and Message
+records outside chunks), where its ``StreamReader`` skips records of opcodes it does not know
+and notices a record cut off by the end of the file; chunk decompression and the chunk and
+data-section CRCs; and parsing each Schema and Channel record found inside a chunk
+(``Schema.read``, ``Channel.read``).
 
-What this module does itself: it finds the Message records inside a decompressed chunk and
-reads their fixed 31-byte heads (channel, sequence, log time, publish time) for all of a chunk's
-messages at once with numpy. The library would build one Python object per message, about 26
-times slower. A chunk whose messages all have the same size, the usual case for a recorded
-setpoint topic, is checked and read without a Python loop.
+What this module does itself: it walks the records inside a decompressed chunk (its own loop,
+:meth:`McapFile._messages`, not the library's ``breakup_chunk``): it skips records of opcodes
+it does not know, refuses a record whose length runs past the chunk or a chunk that ends
+inside a record head (the library's loop would return a cut-off Message's remaining bytes as
+its data), and reads the fixed 31-byte heads of the Message records (channel, sequence, log
+time, publish time) for all of a chunk's messages at once with numpy, instead of one Python
+object per message (``bench/bench_bag.py`` measures the ratio). A chunk whose messages all
+have the same size, the usual case for a recorded setpoint topic, is checked and read without
+a Python loop.
 
 :class:`McapFile` opens one file:
 
