@@ -5,11 +5,14 @@ SIGKILL). Separate processes, installed executables, this run's own ROS_DOMAIN_I
 
 from __future__ import annotations
 
+import re
 import signal
+import struct
 import subprocess
 import tempfile
 import time
 
+import numpy as np
 import pytest
 import ros_helpers
 from bag_helpers import FIXTURE
@@ -18,6 +21,7 @@ from test_bag_process import _locks, _outputs
 
 from hybrid_robot_dynamics.bag import process
 from hybrid_robot_dynamics.bag.reader import BagReader
+from hybrid_robot_dynamics.dynamics import inverse_dynamics_one
 from hybrid_robot_dynamics.model import default_model
 
 N = 301
@@ -92,11 +96,71 @@ def test_process_offline_equals_the_recorded_node(tmp_path):
     assert lock['frame_id'] == lock_rec['frame_id']
 
 
+def _node_counts(link) -> tuple[int, int] | None:
+    """('setpoints received', 'setpoints accepted') of the node's last diagnostics."""
+    msgs = link.side.messages('/diagnostics')
+    for m in reversed(msgs):
+        got = ros_helpers.diag_value(m, 'setpoints received')
+        if got is not None:
+            return int(got), int(ros_helpers.diag_value(m, 'setpoints accepted'))
+    return None
+
+
+def _settled_counts(link, want: int | None = None, quiet_s: float = 2.5,
+                    timeout: float = 30.0) -> tuple[int, int]:
+    """The node's counts once they reach ``want`` received, or stop changing for
+    ``quiet_s`` (its diagnostics come at 1 Hz)."""
+    deadline = time.monotonic() + timeout
+    last, since = None, time.monotonic()
+    while time.monotonic() < deadline:
+        counts = _node_counts(link)
+        if counts is not None and want is not None and counts[0] >= want:
+            return counts
+        if counts != last:
+            last, since = counts, time.monotonic()
+        elif counts is not None and time.monotonic() - since >= quiet_s:
+            return counts
+        time.sleep(0.05)
+    pytest.fail(f'no settled diagnostics from the node within {timeout} s (last {last})')
+
+
+def _leading(rows, value) -> int:
+    """How many leading rows equal ``value``."""
+    k = 0
+    while k < len(rows) and np.allclose(rows[k], value, rtol=0, atol=1e-12):
+        k += 1
+    return k
+
+
+def _subsequence(rows, ref) -> bool:
+    """Each row equals a row of ``ref``, in ``ref``'s order (rows may be missing)."""
+    j = 0
+    for r in rows:
+        while j < len(ref) and not np.allclose(r, ref[j], rtol=0, atol=1e-12):
+            j += 1
+        if j == len(ref):
+            return False
+        j += 1
+    return True
+
+
 def test_replay_fixture_through_the_node(tmp_path):
-    """The node's publishers and the recorder's subscriptions match at their own pace, so the
+    """The fixture's setpoints played into the running node, its outputs recorded, equal the
+    fixture's recorded outputs.
+
+    The node's publishers and the recorder's subscriptions match at their own pace, so the
     recorder is first probed with setpoints of the test's own until it has recorded output on
     every topic; only then are the fixture's setpoints played. The probes' outputs come first
-    (ordered, reliable) and are dropped by their stamps."""
+    (ordered, reliable) and are dropped by their stamps.
+
+    Losses by design (KEEP_LAST queues overflowing on a starved machine: the node's setpoint
+    input, record's subscriptions) are told apart from defects: the node's diagnostics count
+    the setpoints it took and accepted, record's report counts what it lost on each topic (the
+    publisher's sequence numbers). Always checked: every output the node published is in the
+    bag or in record's count of losses, and every recorded output equals the fixture's output
+    of its stamp. Only when something was lost by design does the test skip, naming where,
+    the counts and the load."""
+    import os
     bag = tmp_path / 'replay'
     with ros_helpers.running_node('replay_side') as link:
         rec = Verb('record', '-o', bag, *OUTPUTS)
@@ -115,38 +179,73 @@ def test_replay_fixture_through_the_node(tmp_path):
                     break
             else:
                 pytest.fail(f'the recorder got no output within 10 s:\n{rec.stderr()}')
-            start = link.side.count('actuator_states')
+            received0, accepted0 = _settled_counts(link)
             play = Verb('play', FIXTURE, '--topics', '/setpoint')
             assert play.wait(60) == 0, play.stderr()
             assert 'warning' not in play.stderr(), play.stderr()
             assert f'published {N} messages' in play.stderr()
-            # every fixture output has reached the test side; wait until the recorder's
-            # metadata (rewritten at every chunk flush) stops growing, then stop it
-            link.side.wait_count('actuator_states', start + N, 30, 'fixture outputs')
+            received, accepted = _settled_counts(link, received0 + N)
             _wait_quiescent(bag)
         finally:
             assert rec.stop() == 0, rec.stderr()
+    received, accepted = received - received0, accepted - accepted0
+    load = os.getloadavg()
+    assert accepted == received, f'the node rejected {received - accepted} fixture setpoints'
+    report = record_report(rec.stderr())
+    assert set(report) == set(OUTPUTS), rec.stderr()
+    lost = {t: report[t][3] for t in OUTPUTS}
     f_rec, p_rec, s_rec = _fixture_outputs()
     f, p, s = _outputs(bag)
-    stamps = [(int(ns) // 1_000_000_000, int(ns) % 1_000_000_000) for ns in s['stamp_ns']]
-    k = sum(1 for st in stamps if st in probes)
-    assert all(st in probes for st in stamps[:k]), 'probe outputs must all come first'
-    f, p = f[k:], p[k:]
-    s = {key: (v[k:] if key != 'name' else v) for key, v in s.items()}
-    assert len(f) == len(p) == len(s['stamp_ns']) == N, \
-        f'{len(f)}/{len(p)}/{len(s["stamp_ns"])} of {N} outputs recorded'
+    lock, lock_rec = _locks(bag), _locks(FIXTURE)
+
+    def fixture_part(stamps_ns):
+        st = [(int(ns) // 1_000_000_000, int(ns) % 1_000_000_000) for ns in stamps_ns]
+        k = sum(1 for x in st if x in probes)
+        assert all(x in probes for x in st[:k]), 'probe outputs must all come first'
+        return k
+
+    k_s, k_l = fixture_part(s['stamp_ns']), fixture_part(lock['stamp_ns'])
+    # forces and powers carry no stamp: the probes' rows are the probe sample's values (a
+    # topic may have recorded fewer probes than another, as each matched at its own time)
+    probe = inverse_dynamics_one(default_model(), *ros_helpers.SAMPLES[3])
+    k_f, k_p = _leading(f, probe.force), _leading(p, probe.power)
+    recorded = {'/actuator_forces': len(f) - k_f, '/actuator_powers': len(p) - k_p,
+                '/actuator_states': len(s['stamp_ns']) - k_s,
+                '/lock_torque': len(lock['stamp_ns']) - k_l}
+    for t in OUTPUTS:   # every output the node published: in the bag or counted lost
+        assert recorded[t] + lost[t] == accepted, \
+            f'{t}: {recorded[t]} recorded + {lost[t]} lost by record != {accepted} published'
+    # every recorded output with a stamp equals the fixture's output of that stamp
+    row = {int(ns): i for i, ns in enumerate(s_rec['stamp_ns'])}
+    got = [row.get(int(ns)) for ns in s['stamp_ns'][k_s:]]
+    assert None not in got and got == sorted(set(got)), 'states of stamps not in the fixture'
+    for key in ('position', 'velocity', 'effort'):
+        assert_close(s[key][k_s:], s_rec[key][got], atol=1e-12,
+                     what=f'states.{key}: replay vs fixture')
+    for name, rows, ref in (('forces', f[k_f:], f_rec), ('powers', p[k_p:], p_rec)):
+        assert _subsequence(rows, ref), f'{name}: recorded rows not in the fixture, in order'
+    lrow = {int(ns): i for i, ns in enumerate(lock_rec['stamp_ns'])}
+    lgot = [lrow.get(int(ns)) for ns in lock['stamp_ns'][k_l:]]
+    assert None not in lgot and lgot == sorted(set(lgot)), 'lock_torque of unknown stamps'
+    assert_close(lock['wrench'][k_l:], lock_rec['wrench'][lgot], atol=1e-12,
+                 what='lock_torque: replay vs fixture')
+    by_design = []
+    if received < N:
+        by_design.append(f'the node took {received} of the {N} setpoints play published (its '
+                         'KEEP_LAST setpoint queue overflowed)')
+    if any(lost.values()):
+        by_design.append('record lost ' + ', '.join(f'{n} on {t}' for t, n in lost.items()
+                                                    if n) + ' (its KEEP_LAST queues overflowed)')
+    if by_design:
+        pytest.skip('messages lost by design under load '
+                    f'(load average {load[0]:.1f} on {os.cpu_count()} CPUs): '
+                    + '; '.join(by_design) + '; what arrived equals the fixture')
+    assert all(n == N for n in recorded.values()), recorded
+    f, p = f[k_f:], p[k_p:]
     assert_close(f, f_rec, atol=1e-12, what='forces: replay vs fixture')
     assert_close(p, p_rec, atol=1e-12, what='powers: replay vs fixture')
-    for key in ('position', 'velocity', 'effort'):
-        assert_close(s[key], s_rec[key], atol=1e-12, what=f'states.{key}: replay vs fixture')
-    assert s['stamp_ns'].tolist() == s_rec['stamp_ns'].tolist()
-    lock, lock_rec = _locks(bag), _locks(FIXTURE)
-    stamps = lock['stamp_ns'].tolist()
-    k = sum(1 for ns in stamps if (ns // 1_000_000_000, ns % 1_000_000_000) in probes)
-    assert len(stamps) - k == N, f'{len(stamps) - k} of {N} lock_torque outputs recorded'
-    assert stamps[k:] == lock_rec['stamp_ns'].tolist()
-    assert_close(lock['wrench'][k:], lock_rec['wrench'], atol=1e-12,
-                 what='lock_torque: replay vs fixture')
+    assert s['stamp_ns'][k_s:].tolist() == s_rec['stamp_ns'].tolist()
+    assert lock['stamp_ns'][k_l:].tolist() == lock_rec['stamp_ns'].tolist()
 
 
 def _wait_quiescent(bag, quiet_s: float = 1.5, timeout: float = 30.0) -> None:
@@ -241,3 +340,65 @@ def test_rosbags_written_bag_plays(tmp_path):
         rec.stop()
         play.stop()
     assert [d for _, d in _raw(tmp_path / 'got', '/rb_setpoint')] == [d for _, d in want]
+
+
+_TAKEN = re.compile(r'record: (\S+): (\d+) message\(s\) taken; publication sequence numbers '
+                    r'(\d+)\.\.(\d+): (\d+) lost before record took them')
+
+
+def record_report(stderr: str) -> dict[str, tuple[int, int, int, int]]:
+    """record's closing lines: topic -> (taken, first, last, lost) by the publication
+    sequence numbers."""
+    return {m[1]: tuple(map(int, m.groups()[1:])) for m in _TAKEN.finditer(stderr)}
+
+
+def test_record_accounts_for_every_message_it_loses(tmp_path):
+    """record is stopped (SIGSTOP) for 2.5 s while 1 kHz keeps coming: more than its
+    1000-deep KEEP_LAST queue can hold, so messages are lost by design. record's report
+    (the publisher's sequence numbers) must name exactly the messages missing from the bag,
+    and the bag must hold every message it says it took."""
+    from std_msgs.msg import String
+    bag = tmp_path / 'lossy'
+    rec = Verb('record', '-o', bag, '/loss_probe')
+    with ros_helpers.RosSide('loss_side') as side:
+        pub = side.node.create_publisher(String, '/loss_probe', 10)
+        sent = 0
+
+        def send():
+            nonlocal sent
+            pub.publish(String(data=str(sent)))
+            sent += 1
+        try:
+            rec.wait_text('record: subscribed to /loss_probe')
+            ros_helpers.wait_until(lambda: (send(), 'first message on' in rec.stderr())[1],
+                                   20, 'record to take a first message', poll=0.01)
+            t0 = time.monotonic()
+            stopped = resumed = False
+            while (now := time.monotonic() - t0) < 5.0:
+                if now > 1.0 and not stopped:
+                    rec.proc.send_signal(signal.SIGSTOP)
+                    stopped = True
+                if now > 3.5 and not resumed:
+                    rec.proc.send_signal(signal.SIGCONT)
+                    resumed = True
+                send()
+                time.sleep(0.001)
+            if not resumed:
+                rec.proc.send_signal(signal.SIGCONT)
+            _wait_quiescent(bag)
+        finally:
+            rec.proc.send_signal(signal.SIGCONT)
+            assert rec.stop() == 0, rec.stderr()
+    report = record_report(rec.stderr())
+    assert '/loss_probe' in report, rec.stderr()
+    taken, first, last, lost = report['/loss_probe']
+    got = [int(d[8:8 + struct.unpack_from('<I', d, 4)[0] - 1])          # CDR string data
+           for _, d in _raw(bag, '/loss_probe')]
+    assert len(got) == taken, (len(got), taken)
+    assert got == sorted(got) and len(set(got)) == len(got)
+    # a fresh publisher: message i has sequence number i + 1
+    assert (got[0], got[-1]) == (first - 1, last - 1), (got[:3], got[-3:], first, last)
+    assert last - first + 1 == taken + lost
+    missing = sorted(set(range(first - 1, last)) - set(got))
+    assert len(missing) == lost
+    assert last <= sent

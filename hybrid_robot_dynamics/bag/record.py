@@ -15,7 +15,25 @@ record, so every complete chunk stays readable by ``info`` and ``process``; ``me
 is written for what the file holds if there is room; and one line naming the file is the
 error (exit status 2). Message types are the ones the graph reports, resolved only through
 the ament index (:mod:`..msgtypes`); a refused type stops the recording with one line naming
-it.
+it. A topic with several types on the graph is recorded with the first type the graph lists
+(as ``ros2 bag record`` does).
+
+Taking messages: each subscription is KEEP_LAST with a queue of :data:`SUBSCRIPTION_DEPTH`
+messages. A callback writes its message and then takes everything else queued on its topic
+(:data:`DRAIN_MAX` at most), and the loop pauses :data:`PACE_S` after each executor round, so
+messages are taken in batches: one executor wake-up per message costs several times the write
+itself (``bench/bench_bag.py`` measures record's CPU per message and its losses).
+
+What is lost, and how it shows: a message is lost when more than the queue's depth pile up
+on one topic before record takes them (record stopped, or starved of CPU for longer than the
+queue lasts: 1 s at 1 kHz), or when the publisher's own history (its QoS depth) overwrote it
+before it reached record. Every loss after the first message record took from a publisher is a
+gap in that publisher's sequence numbers (the number DDS gives each message a writer sends);
+at the end record prints, per topic, the messages taken, the sequence numbers seen and the
+count lost (:class:`SequenceTally`). With several publishers on one topic (their series
+interleave) or a restarted one, it says it cannot count. Not known, and not counted: messages
+sent before record's first message of a publisher (before discovery completed, or before
+record started).
 """
 
 from __future__ import annotations
@@ -31,7 +49,13 @@ from .errors import BagError
 from .writer import BagWriter, BagWriteError
 
 SUBSCRIPTION_DEPTH = 1000
-"""Queue depth of the recorder's subscriptions (room for scheduling hiccups at kHz rates)."""
+"""Queue depth (KEEP_LAST) of the recorder's subscriptions: how many messages per topic wait
+for record while it is busy or starved of CPU (1 s at 1 kHz)."""
+DRAIN_MAX = 1000
+"""Messages a subscription callback takes from its queue after the one it was called with."""
+PACE_S = 0.005
+"""Pause after each executor round, so that messages are taken in batches (at 1 kHz about 5
+per topic and round, far below :data:`SUBSCRIPTION_DEPTH`)."""
 DISCOVERY_PERIOD_S = 0.1
 RESERVE_BYTES = 64 * 1024
 """Disk space held back while recording, given back for the final summary and
@@ -80,6 +104,7 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         subs: dict = {}
+        seqs: dict[str, SequenceTally] = {}
 
         def subscribe(name: str, type_name: str) -> None:
             infos = node.get_publishers_info_by_topic(name)
@@ -98,12 +123,13 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
                                          else DurabilityPolicy.VOLATILE))
             handle = writer.add_topic(name, type_name, profiles)
             now = time.time_ns
+            seen = SequenceTally(name)
+            seen.publishers = len(infos)
+            seqs[name] = seen
+            holder: list = []
 
-            first = [True]
-
-            def callback(data, info, handle=handle, first=first):
-                if stop['flag']:
-                    return
+            def take(data, info) -> bool:
+                """Write one message; False once recording must stop."""
                 try:
                     writer.write(handle, now(), data,
                                  int(info.get('source_timestamp', 0)) or None)
@@ -111,18 +137,38 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
                     if not failure:
                         failure.append(err)
                     stop['flag'] = True
-                    return
+                    return False
+                seen.add(info.get('publication_sequence_number'))
                 count['n'] += 1
-                if first[0]:
-                    first[0] = False
-                    print(f'record: first message on {name}', file=stderr, flush=True)
                 if max_messages is not None and count['n'] >= max_messages:
                     stop['flag'] = True
+                    return False
+                return True
 
-            subs[name] = node.create_subscription(cls, name, callback, qos, raw=True)
+            def callback(data, info):
+                if stop['flag'] or not take(data, info):
+                    return
+                if seen.received == 1:
+                    print(f'record: first message on {name}', file=stderr, flush=True)
+                # take what else is queued now: one executor wake-up per message costs
+                # several times the write (see the module docstring)
+                sub = holder[0]
+                for _ in range(DRAIN_MAX):
+                    try:
+                        with sub.handle:
+                            got = sub.handle.take_message(cls, True)
+                    except Exception:  # noqa: BLE001 - destroyed under us at shutdown
+                        return
+                    if got is None or stop['flag'] or not take(*got):
+                        return
+
+            holder.append(node.create_subscription(cls, name, callback, qos, raw=True))
+            subs[name] = holder[0]
             print(f'record: subscribed to {name} [{type_name}]', file=stderr, flush=True)
 
         def discover() -> None:
+            for name, seen in seqs.items():
+                seen.publishers = max(seen.publishers, subs[name].get_publisher_count())
             for name, types in node.get_topic_names_and_types():
                 if name in wanted and name not in subs and types:
                     try:
@@ -142,6 +188,7 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
               flush=True)
         while not stop['flag']:
             executor.spin_once(timeout_sec=0.05)
+            time.sleep(PACE_S)     # let messages queue up: taken in batches, not one by one
             if duration_s is not None and time.monotonic() - start >= duration_s:
                 stop['flag'] = True
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -166,7 +213,48 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
     meta = layout.read_metadata(path)
     print(f'record: wrote {meta.message_count} messages on '
           f'{len(meta.topics)} topic(s) to {path}', file=stderr, flush=True)
+    for seen in seqs.values():
+        print(f'record: {seen.name}: {seen.describe()}', file=stderr, flush=True)
     return 0
+
+
+class SequenceTally:
+    """What the publication sequence numbers of one topic's messages show (the number DDS
+    gives each message its writer sends, one series per publisher): gaps between the numbers
+    are messages the publisher sent that record never took. Exact with one publisher; with
+    several (their series interleave) or a restarted one, the losses are not counted."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.received = 0
+        self.first: int | None = None
+        self.last: int | None = None
+        self.skipped = 0
+        self.mixed = False
+        self.publishers = 0
+
+    def add(self, seq) -> None:
+        self.received += 1
+        if seq is None or isinstance(seq, bool) or not isinstance(seq, int) or seq <= 0:
+            self.mixed = True      # the middleware gives none
+            return
+        if self.last is None:
+            self.first = seq
+        elif seq > self.last:
+            self.skipped += seq - self.last - 1
+        else:
+            self.mixed = True
+        self.last = seq
+
+    def describe(self) -> str:
+        text = f'{self.received} message(s) taken'
+        if self.mixed or self.publishers > 1:
+            return (text + f'; {max(self.publishers, 1)} publisher(s) or a restarted one: '
+                    'lost messages not counted')
+        if self.first is None:
+            return text
+        return (text + f'; publication sequence numbers {self.first}..{self.last}: '
+                f'{self.skipped} lost before record took them')
 
 
 class _TypeRefused(BagError):
