@@ -1,15 +1,26 @@
-"""Bench of the bag subsystem: ``process`` throughput on a one-hour 1 kHz setpoint bag, next to
-(a) iterating the file's raw MCAP records with the ``mcap`` library (no decoding) and (b)
-decoding each message with ``rclpy.serialization``; and whether ``record`` keeps up with
-1 kHz on three topics.
+"""Bench of the bag subsystem, every figure as a ratio to the ``mcap`` library's own read of the
+same bag, measured in the same run.
 
-    python bench/bench_bag.py               # 60 minutes of setpoints = 3.6 M messages
+    python bench/bench_bag.py               # 60 minutes of 1 kHz setpoints = 3.6 M messages
     python bench/bench_bag.py --minutes 2   # a trial run
 
-``process`` runs as the command line does (a subprocess; its progress bar shows when stderr is
-a terminal) and its time includes reading, decoding, validation, the inverse dynamics and the
-output bag. (a) and (b) are timed on the first messages of the same file (rates, in the same
-run). The last line is one JSON object.
+The baseline is the library's bare read of the whole file: ``mcap.reader.make_reader(f)
+.iter_messages()``, every message once, no decoding. It is timed before and after the other
+readers (both figures are printed; the ratios use their mean), so that a change of load during
+the run shows as a spread instead of moving one ratio. Timed on the same file, in the same run:
+
+* ``BagReader.iter_messages`` (``play``'s read path: one Python tuple per message) and
+  ``BagReader.iter_chunks`` (``process``'s: numpy arrays per chunk), whole file;
+* ``process`` end to end, as the command line runs it (a subprocess: start-up, reading,
+  decoding, validation, the inverse dynamics, the output bag of 4 messages per setpoint);
+  issue 14 asks for it to be at least as fast as the baseline (ratio >= 1);
+* ``rclpy.serialization.deserialize_message`` per message (first 50,000);
+* ``record`` of 1 kHz on three topics: messages lost by its own count (gaps in the
+  publishers' sequence numbers after its first message of each) and its CPU per message; with
+  ``--starve K`` the recorder shares one CPU with K busy loops (the publisher runs on another).
+
+The machine (CPU model, CPU count, Python and library versions) and the load average at the
+start and the end are printed as data. The last line is one JSON object.
 """
 
 from __future__ import annotations
@@ -17,6 +28,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
+import re
 import shlex
 import shutil
 import subprocess
@@ -39,6 +52,27 @@ from hybrid_robot_dynamics.trajectories import scenario_state  # noqa: E402
 
 RATE_HZ = 1000
 T0_NS = 1_700_000_000 * 10 ** 9
+TOPICS = ('/bench_a', '/bench_b', '/bench_c')
+
+
+def machine() -> dict:
+    model = ''
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import mcap
+    return {'cpu': model or platform.processor(), 'cpus': os.cpu_count(),
+            'cpus_usable': len(os.sched_getaffinity(0)), 'platform': platform.platform(),
+            'python': platform.python_version(), 'numpy': np.__version__,
+            'mcap': getattr(mcap, '__version__', '?')}
+
+
+def load() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
 
 
 def make_setpoint_bag(path: Path, n: int) -> Path:
@@ -49,27 +83,20 @@ def make_setpoint_bag(path: Path, n: int) -> Path:
     w = BagWriter(path, bulk=True)
     topic = w.add_topic('/setpoint', setpoint.SETPOINT_TYPE)
     mc = w.mcap
-    probe = setpoint.encode_setpoints(np.zeros(1, dtype=np.int64), state.slice(slice(0, 1)),
-                                      model.h, 'base_link')
-    rec = message_block_dtype(probe.shape[1])
+    rows_cycle = setpoint.encode_setpoints(np.zeros(cycle, dtype=np.int64), state, model.h,
+                                           'base_link')
+    rec = message_block_dtype(rows_cycle.shape[1])
     per = max(1, mc.chunk_size // rec.itemsize)
-    rows_cycle = None
     for a in range(0, n, per):
         b = min(n, a + per)
         k = np.arange(a, b, dtype=np.int64)
         stamps = T0_NS + k * (10 ** 9 // RATE_HZ)
-        idx = k % cycle
-        if rows_cycle is None:
-            rows_cycle = setpoint.encode_setpoints(np.zeros(cycle, dtype=np.int64), state,
-                                                   model.h, 'base_link')
-        rows = rows_cycle[idx].copy()
-        sec = (stamps // 10 ** 9).astype('<i4').view(np.uint8).reshape(-1, 4)
-        nsec = (stamps % 10 ** 9).astype('<u4').view(np.uint8).reshape(-1, 4)
-        rows[:, 4:8] = sec
-        rows[:, 8:12] = nsec
+        rows = rows_cycle[k % cycle].copy()
+        rows[:, 4:8] = (stamps // 10 ** 9).astype('<i4').view(np.uint8).reshape(-1, 4)
+        rows[:, 8:12] = (stamps % 10 ** 9).astype('<u4').view(np.uint8).reshape(-1, 4)
         blk = np.empty(b - a, dtype=rec)
         blk['op'] = MESSAGE_OPCODE
-        blk['len'] = probe.shape[1] + 22
+        blk['len'] = rows_cycle.shape[1] + 22
         blk['channel'] = topic.channel_id
         blk['seq'] = mc.next_sequences(topic.channel_id, b - a)
         blk['log'] = stamps
@@ -80,30 +107,38 @@ def make_setpoint_bag(path: Path, n: int) -> Path:
     return w.close()
 
 
-def raw_rate(mcap_file: Path, limit: int) -> tuple[float, int]:
+def timed(fn) -> tuple[int, float]:
+    t = time.perf_counter()
+    n = fn()
+    return n, time.perf_counter() - t
+
+
+def library_read(mcap_file: Path, limit: int | None = None) -> int:
+    """The baseline: the mcap library's bare read, every message of the file (or the first
+    ``limit``)."""
     from mcap.reader import make_reader
     n = 0
-    t = time.perf_counter()
     with open(mcap_file, 'rb') as fh:
         for _ in make_reader(fh).iter_messages():
             n += 1
-            if n >= limit:
+            if limit is not None and n >= limit:
                 break
-    return n / (time.perf_counter() - t), n
+    return n
 
 
-def play_read_rate(bag: Path, limit: int) -> tuple[float, int]:
-    """Messages per second through ``BagReader.iter_messages`` (what ``play`` reads, in
-    log-time order; no publishing)."""
+def reader_messages(bag: Path) -> int:
     from hybrid_robot_dynamics.bag.reader import BagReader
     n = 0
-    t = time.perf_counter()
     with BagReader(bag) as r:
-        for _ in r.iter_messages(['/setpoint']):
+        for _ in r.iter_messages():
             n += 1
-            if n >= limit:
-                break
-    return n / (time.perf_counter() - t), n
+    return n
+
+
+def reader_batches(bag: Path) -> int:
+    from hybrid_robot_dynamics.bag.reader import BagReader
+    with BagReader(bag) as r:
+        return sum(len(a) for _, a in r.iter_chunks())
 
 
 def rclpy_rate(bag: Path, limit: int) -> tuple[float, int]:
@@ -123,31 +158,35 @@ def rclpy_rate(bag: Path, limit: int) -> tuple[float, int]:
     return len(blobs) / (time.perf_counter() - t), len(blobs)
 
 
-def publish_only(seconds: float) -> None:
-    """The publisher side of the record bench: 1 kHz on three topics; prints the counts."""
+# -- record ------------------------------------------------------------------------------------
+def publish_only(seconds: float, go_file: str) -> None:
+    """The publisher side of the record bench: probes every 20 ms until ``go_file`` exists
+    (record has taken a message on every topic), then 1 kHz on three topics; prints counts."""
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     rclpy.init(args=[])
     node = rclpy.create_node('bench_bag_publisher')
-    pubs = [node.create_publisher(Float64MultiArray, '/bench_a', 10),
-            node.create_publisher(JointState, '/bench_b', 10),
-            node.create_publisher(MultiDOFJointTrajectory, '/bench_c', 10)]
-    deadline = time.monotonic() + 20
-    while any(p.get_subscription_count() == 0 for p in pubs) and time.monotonic() < deadline:
-        time.sleep(0.01)
-    time.sleep(0.3)
+    pubs = [node.create_publisher(Float64MultiArray, TOPICS[0], 10),
+            node.create_publisher(JointState, TOPICS[1], 10),
+            node.create_publisher(MultiDOFJointTrajectory, TOPICS[2], 10)]
     a = Float64MultiArray(data=[0.0] * 6)
     b = JointState(name=[f'actuator_{c}' for c in 'ABCDEF'], position=[0.0] * 6,
                    velocity=[0.0] * 6, effort=[0.0] * 6)
     c = MultiDOFJointTrajectory(joint_names=['lower_platform', 'upper_platform'])
+    probes = 0
+    deadline = time.monotonic() + 60
+    while not os.path.exists(go_file) and time.monotonic() < deadline:
+        for p, m in zip(pubs, (a, b, c)):
+            p.publish(m)
+        probes += 1
+        time.sleep(0.02)
     n = int(seconds * RATE_HZ)
     start = time.monotonic()
     late = 0
     for i in range(n):
-        target = start + i / RATE_HZ
-        delay = target - time.monotonic()
+        delay = start + i / RATE_HZ - time.monotonic()
         if delay > 0:
             time.sleep(delay)
         elif delay < -0.002:
@@ -159,32 +198,70 @@ def publish_only(seconds: float) -> None:
     achieved = n / (time.monotonic() - start)
     for p in pubs:
         p.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
-    print(json.dumps({'sent_per_topic': n, 'achieved_hz': achieved, 'late_ticks': late}))
+    print(json.dumps({'probes': probes, 'sent_per_topic': n, 'achieved_hz': achieved,
+                      'late_ticks': late}))
     node.destroy_node()
     rclpy.try_shutdown()
 
 
-def record_bench(work: Path, seconds: float) -> dict:
+_REPORT = re.compile(r'record: (\S+): (\d+) message\(s\) taken; publication sequence numbers '
+                     r'(\d+)\.\.(\d+): (\d+) lost before record took them')
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def record_bench(work: Path, seconds: float, starve: int) -> dict:
     env = isolate(dict(os.environ))
-    bag = work / 'record_bench'
-    rec = subprocess.Popen([sys.executable, '-m', 'hybrid_robot_dynamics', 'record', '-o',
-                            str(bag), '/bench_a', '/bench_b', '/bench_c'], env=env, cwd=ROOT,
-                           stderr=subprocess.PIPE, text=True)
-    pub = subprocess.run([sys.executable, __file__, '--publish-only', str(seconds)], env=env,
-                         cwd=ROOT, capture_output=True, text=True, timeout=seconds + 60)
-    time.sleep(1.0)
-    rec.send_signal(2)
-    rec.wait(timeout=30)
+    bag = work / f'record_bench_{starve}'
+    go = work / f'go_{starve}'
+    pin = ['taskset', '-c', '0'] if starve and shutil.which('taskset') else []
+    busy = [subprocess.Popen([*pin, sys.executable, '-c', 'while True: pass'])
+            for _ in range(starve if pin else 0)]
+    err = tempfile.TemporaryFile()
+    try:
+        rec = subprocess.Popen([*pin, sys.executable, '-m', 'hybrid_robot_dynamics', 'record',
+                                '-o', str(bag), *TOPICS], env=env, cwd=ROOT, stderr=err)
+        pub = subprocess.Popen([*(['taskset', '-c', '1'] if pin else []), sys.executable,
+                                __file__, '--publish-only', str(seconds), '--go', str(go)],
+                               env=env, cwd=ROOT, stdout=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            err.seek(0)
+            if err.read().decode(errors='replace').count('record: first message on') >= 3:
+                break
+            time.sleep(0.02)
+        cpu0, t0 = _cpu_s(rec.pid), time.monotonic()
+        go.touch()
+        out, _ = pub.communicate(timeout=seconds + 120)
+        time.sleep(1.0)
+        cpu1, t1 = _cpu_s(rec.pid), time.monotonic()
+        load_during = load()
+        rec.send_signal(2)
+        rec.wait(timeout=60)
+    finally:
+        for b in busy:
+            b.kill()
+    err.seek(0)
+    text = err.read().decode(errors='replace')
     if pub.returncode != 0:
-        raise SystemExit(f'publisher failed:\n{pub.stderr}')
-    sent = json.loads(pub.stdout.strip().splitlines()[-1])
+        raise SystemExit(f'publisher failed (status {pub.returncode})')
+    sent = json.loads(out.strip().splitlines()[-1])
+    report = {m[1]: [int(x) for x in m.groups()[1:]] for m in _REPORT.finditer(text)}
     from hybrid_robot_dynamics.bag.reader import BagReader
     with BagReader(bag) as r:
-        counts = {i.name: i.message_count for i in r.topics}
-    drops = sum(sent['sent_per_topic'] - counts.get(t, 0)
-                for t in ('/bench_a', '/bench_b', '/bench_c'))
-    return {'sent_per_topic': sent['sent_per_topic'], 'recorded': counts, 'drops': drops,
-            'publisher_hz': sent['achieved_hz'], 'late_ticks': sent['late_ticks']}
+        counts = {t.name: t.message_count for t in r.topics}
+    taken = sum(v[0] for v in report.values())
+    return {'starve_busy_loops_on_its_cpu': len(busy), 'seconds': seconds,
+            'sent_per_topic': sent['sent_per_topic'], 'publisher_hz': round(sent['achieved_hz']),
+            'recorded': counts,
+            'lost_by_sequence_numbers': {t: v[3] for t, v in report.items()},
+            'lost': sum(v[3] for v in report.values()) if len(report) == 3 else None,
+            'recorder_cpu_us_per_message': round(1e6 * (cpu1 - cpu0) / max(taken, 1), 1),
+            'recorder_cpu_share': round((cpu1 - cpu0) / (t1 - t0), 3),
+            'load_during': load_during}
 
 
 def main() -> None:
@@ -193,55 +270,85 @@ def main() -> None:
                     help='minutes of 1 kHz setpoints (60 = 3.6 M messages)')
     ap.add_argument('--record-seconds', type=float, default=10.0,
                     help='seconds of 1 kHz x 3 topics for the record bench (10)')
+    ap.add_argument('--starve', type=int, default=4, metavar='K',
+                    help='also record with the recorder sharing one CPU with K busy loops '
+                         '(4; 0: skip)')
     ap.add_argument('--publish-only', type=float, help=argparse.SUPPRESS)
+    ap.add_argument('--go', help=argparse.SUPPRESS)
     ap.add_argument('--keep', metavar='DIR', help='work in DIR and keep the bags')
     args = ap.parse_args()
     if args.publish_only is not None:
-        publish_only(args.publish_only)
+        publish_only(args.publish_only, args.go)
         return
     print('command: ' + shlex.join([sys.executable, *sys.argv]), flush=True)
+    mach, load_start = machine(), load()
+    print(f'machine: {json.dumps(mach)}; load average at start {load_start}', flush=True)
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix='bench_bag-'))
     work.mkdir(parents=True, exist_ok=True)
     try:
         n = int(round(args.minutes * 60 * RATE_HZ))
-        t = time.perf_counter()
         bag = make_setpoint_bag(work / 'setpoints', n)
+        mcap_file = bag / f'{bag.name}_0.mcap'
         size = sum(f.stat().st_size for f in bag.iterdir())
-        print(f'generated {n} setpoints ({size / 2 ** 20:.1f} MiB) in '
-              f'{time.perf_counter() - t:.1f} s', flush=True)
+        print(f'bag: {n} setpoints at 1 kHz, {size / 2 ** 20:.1f} MiB', flush=True)
+
+        library_read(mcap_file, 20_000)          # warm-up: imports, first chunks
+        reader_batches(bag)
+        base_a = timed(lambda: library_read(mcap_file))
+        ours_msg = timed(lambda: reader_messages(bag))
+        ours_batch = timed(lambda: reader_batches(bag))
         cmd = [sys.executable, '-m', 'hybrid_robot_dynamics', 'process', str(bag), '-o',
                str(work / 'outputs')]
-        print('process: ' + shlex.join(cmd), flush=True)
         t = time.perf_counter()
         proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
-        dt = time.perf_counter() - t
+        proc_s = time.perf_counter() - t
         if proc.returncode != 0:
             raise SystemExit(f'process failed (status {proc.returncode})')
-        print(proc.stdout.strip(), flush=True)
-        out_size = sum(f.stat().st_size for f in (work / 'outputs').iterdir())
-        process_rate = n / dt
-        print(f'process: {n} setpoints in {dt:.2f} s end to end = {process_rate:,.0f} '
-              f'setpoints/s (output bag {out_size / 2 ** 20:.1f} MiB, 3 messages per '
-              'setpoint)', flush=True)
-        raw, n_raw = raw_rate(bag / f'{bag.name}_0.mcap', min(n, 1_000_000))
-        print(f'raw MCAP records (mcap library iter_messages, no decoding): {raw:,.0f}/s '
-              f'over {n_raw} messages', flush=True)
-        play_rate, n_play = play_read_rate(bag, min(n, 1_000_000))
-        print(f'play read path (BagReader.iter_messages, log-time order): {play_rate:,.0f} '
-              f'messages/s over {n_play} messages', flush=True)
+        base_b = timed(lambda: library_read(mcap_file))
+        for got, _ in (base_a, ours_msg, ours_batch, base_b):
+            assert got == n, (got, n)
+        rate = {k: n / s for k, (_, s) in (('base_a', base_a), ('base_b', base_b),
+                                           ('reader_messages', ours_msg),
+                                           ('reader_batches', ours_batch))}
+        rate['process'] = n / proc_s
+        base = (rate['base_a'] + rate['base_b']) / 2
+        spread = abs(rate['base_a'] - rate['base_b']) / base
         dec, n_dec = rclpy_rate(bag, min(n, 50_000))
-        print(f'rclpy deserialize_message per message: {dec:,.0f}/s '
-              f'({1e6 / dec:.1f} us) over {n_dec} messages', flush=True)
-        rb = record_bench(work, args.record_seconds)
-        print(f'record: {rb["sent_per_topic"]} messages x 3 topics sent at '
-              f'{rb["publisher_hz"]:.0f} Hz, recorded {rb["recorded"]}, drops {rb["drops"]}',
+        ratios = {'reader_per_message': rate['reader_messages'] / base,
+                  'reader_batches': rate['reader_batches'] / base,
+                  'process_end_to_end': rate['process'] / base,
+                  'rclpy_deserialize_per_message': dec / base}
+        print(f'baseline, mcap library make_reader().iter_messages() of the whole file: '
+              f'{rate["base_a"]:,.0f} and {rate["base_b"]:,.0f} messages/s (before and after; '
+              f'spread {100 * spread:.0f} %)', flush=True)
+        print(f'BagReader.iter_messages (play\'s read path): {ratios["reader_per_message"]:.2f}'
+              ' x the baseline', flush=True)
+        print(f'BagReader.iter_chunks (process\'s read path): {ratios["reader_batches"]:.2f} x '
+              'the baseline', flush=True)
+        print(f'process end to end ({shlex.join(cmd)}; output bag of 4 messages per setpoint):'
+              f' {ratios["process_end_to_end"]:.2f} x the baseline (issue 14: >= 1)',
               flush=True)
-        print(json.dumps({'setpoints': n, 'process_seconds': round(dt, 3),
-                          'process_setpoints_per_s': round(process_rate),
-                          'raw_records_per_s': round(raw), 'rclpy_decode_per_s': round(dec),
-                          'play_read_per_s': round(play_rate),
-                          'record_drops': rb['drops'],
-                          'record_messages_per_topic': rb['sent_per_topic']}))
+        print(f'rclpy deserialize_message per message ({n_dec}): '
+              f'{ratios["rclpy_deserialize_per_message"]:.3f} x the baseline', flush=True)
+        records = [record_bench(work, args.record_seconds, 0)]
+        if args.starve:
+            records.append(record_bench(work, args.record_seconds, args.starve))
+        for rb in records:
+            print(f'record, 1 kHz x 3 topics for {rb["seconds"]:g} s, '
+                  f'{rb["starve_busy_loops_on_its_cpu"]} busy loops on its CPU: lost '
+                  f'{rb["lost"]} by its count, recorded {rb["recorded"]} of '
+                  f'{rb["sent_per_topic"]} sent per topic after the probes, '
+                  f'{rb["recorder_cpu_us_per_message"]} us CPU per message '
+                  f'({100 * rb["recorder_cpu_share"]:.0f} % of a CPU)', flush=True)
+        load_end = load()
+        print(f'load average at end {load_end}', flush=True)
+        print(json.dumps({
+            'machine': mach, 'load_start': load_start, 'load_end': load_end,
+            'setpoints': n,
+            'baseline': 'mcap make_reader(f).iter_messages(), whole file, no decoding',
+            'baseline_messages_per_s': [round(rate['base_a']), round(rate['base_b'])],
+            'ratios_to_baseline': {k: round(v, 3) for k, v in ratios.items()},
+            'process_seconds': round(proc_s, 3), 'record': records}))
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
