@@ -205,7 +205,8 @@ def publish_only(seconds: float, go_file: str) -> None:
 
 
 _REPORT = re.compile(r'record: (\S+): (\d+) message\(s\) taken; publication sequence numbers '
-                     r'(\d+)\.\.(\d+): (\d+) lost before record took them')
+                     r'(\d+)\.\.(\d+): (\d+) lost before record took them'
+                     r'(?: \(DDS reported (\d+) sample)?')
 
 
 def _cpu_s(pid: int) -> float:
@@ -215,8 +216,9 @@ def _cpu_s(pid: int) -> float:
 
 def record_bench(work: Path, seconds: float, starve: int) -> dict:
     env = isolate(dict(os.environ))
-    bag = work / f'record_bench_{starve}'
-    go = work / f'go_{starve}'
+    tag = f'{starve}_{len(list(work.glob("record_bench_*")))}'
+    bag = work / f'record_bench_{tag}'
+    go = work / f'go_{tag}'
     pin = ['taskset', '-c', '0'] if starve and shutil.which('taskset') else []
     busy = [subprocess.Popen([*pin, sys.executable, '-c', 'while True: pass'])
             for _ in range(starve if pin else 0)]
@@ -249,7 +251,7 @@ def record_bench(work: Path, seconds: float, starve: int) -> dict:
     if pub.returncode != 0:
         raise SystemExit(f'publisher failed (status {pub.returncode})')
     sent = json.loads(out.strip().splitlines()[-1])
-    report = {m[1]: [int(x) for x in m.groups()[1:]] for m in _REPORT.finditer(text)}
+    report = {m[1]: [int(x or 0) for x in m.groups()[1:]] for m in _REPORT.finditer(text)}
     from hybrid_robot_dynamics.bag.reader import BagReader
     with BagReader(bag) as r:
         counts = {t.name: t.message_count for t in r.topics}
@@ -258,6 +260,7 @@ def record_bench(work: Path, seconds: float, starve: int) -> dict:
             'sent_per_topic': sent['sent_per_topic'], 'publisher_hz': round(sent['achieved_hz']),
             'recorded': counts,
             'lost_by_sequence_numbers': {t: v[3] for t, v in report.items()},
+            'of_them_dds_sample_lost': {t: v[4] for t, v in report.items()},
             'lost': sum(v[3] for v in report.values()) if len(report) == 3 else None,
             'recorder_cpu_us_per_message': round(1e6 * (cpu1 - cpu0) / max(taken, 1), 1),
             'recorder_cpu_share': round((cpu1 - cpu0) / (t1 - t0), 3),

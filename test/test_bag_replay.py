@@ -402,3 +402,35 @@ def test_record_accounts_for_every_message_it_loses(tmp_path):
     missing = sorted(set(range(first - 1, last)) - set(got))
     assert len(missing) == lost
     assert last <= sent
+
+
+def test_record_takes_what_arrived_before_sigint(tmp_path):
+    """A burst of 400 messages as fast as the test can publish them, then SIGINT at once:
+    what reached record's queue before the signal is taken (or counted lost) before the bag
+    is closed, up to the last message sent."""
+    from std_msgs.msg import String
+    bag = tmp_path / 'tail'
+    rec = Verb('record', '-o', bag, '/tail_probe')
+    with ros_helpers.RosSide('tail_side') as side:
+        qos = 1000   # the publisher keeps the whole burst for DDS to resend
+        pub = side.node.create_publisher(String, '/tail_probe', qos)
+        sent = 0
+
+        def send():
+            nonlocal sent
+            pub.publish(String(data=str(sent)))
+            sent += 1
+        try:
+            rec.wait_text('record: subscribed to /tail_probe')
+            ros_helpers.wait_until(lambda: (send(), 'first message on' in rec.stderr())[1],
+                                   20, 'record to take a first message', poll=0.01)
+            for _ in range(400):
+                send()
+            rec.proc.send_signal(signal.SIGINT)
+        finally:
+            assert rec.stop() == 0, rec.stderr()
+    taken, first, last, lost = record_report(rec.stderr())['/tail_probe']
+    assert last == sent, f'the last {sent - last} message(s) sent were neither taken nor ' \
+                         f'counted lost:\n{rec.stderr()}'
+    assert last - first + 1 == taken + lost
+    assert len(_raw(bag, '/tail_probe')) == taken

@@ -24,16 +24,22 @@ messages. A callback writes its message and then takes everything else queued on
 messages are taken in batches: one executor wake-up per message costs several times the write
 itself (``bench/bench_bag.py`` measures record's CPU per message and its losses).
 
+Stopping: on SIGINT, SIGTERM or the end of ``duration_s`` record goes on taking what is queued
+or still arriving until nothing came for :data:`CLOSING_QUIET_S` (at most :data:`CLOSING_S`),
+then closes the bag; a second signal closes it at once. ``max_messages`` stops at that count.
+
 What is lost, and how it shows: a message is lost when more than the queue's depth pile up
 on one topic before record takes them (record stopped, or starved of CPU for longer than the
-queue lasts: 1 s at 1 kHz), or when the publisher's own history (its QoS depth) overwrote it
-before it reached record. Every loss after the first message record took from a publisher is a
-gap in that publisher's sequence numbers (the number DDS gives each message a writer sends);
-at the end record prints, per topic, the messages taken, the sequence numbers seen and the
-count lost (:class:`SequenceTally`). With several publishers on one topic (their series
-interleave) or a restarted one, it says it cannot count. Not known, and not counted: messages
-sent before record's first message of a publisher (before discovery completed, or before
-record started).
+queue lasts: 1 s at 1 kHz), or in transport, when record's DDS side did not receive it and
+the publisher's own history (its QoS depth: 10 ms of messages for depth 10 at 1 kHz) no longer
+held it to resend. Every loss after the first message record took from a publisher is a gap
+in that publisher's sequence numbers (the number DDS gives each message a writer sends); at
+the end record prints, per topic, the messages taken, the sequence numbers seen and the count
+lost, and how many of them DDS reported as lost in transport (its SAMPLE_LOST status;
+:class:`SequenceTally`). With several publishers on one topic (their series interleave) or a
+restarted one, it says it cannot count. Not known, and not counted: messages sent before
+record's first message of a publisher (before discovery completed, or before record started),
+and messages DDS was still repairing when record closed the bag.
 """
 
 from __future__ import annotations
@@ -53,6 +59,11 @@ SUBSCRIPTION_DEPTH = 1000
 for record while it is busy or starved of CPU (1 s at 1 kHz)."""
 DRAIN_MAX = 1000
 """Messages a subscription callback takes from its queue after the one it was called with."""
+CLOSING_S = 2.0
+CLOSING_QUIET_S = 0.3
+"""On SIGINT, SIGTERM or the end of ``duration_s``, record goes on taking what is still
+queued or arriving until nothing came for CLOSING_QUIET_S, for at most CLOSING_S (a second
+signal stops at once)."""
 PACE_S = 0.005
 """Pause after each executor round, so that messages are taken in batches (at 1 kHz about 5
 per topic and round, far below :data:`SUBSCRIPTION_DEPTH`)."""
@@ -72,6 +83,7 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
                node_name: str = 'hybrid_robot_dynamics_recorder') -> int:
     """Record until SIGINT/SIGTERM, ``duration_s`` or ``max_messages``; returns 0."""
     import rclpy
+    from rclpy.event_handler import SubscriptionEventCallbacks, UnsupportedEventTypeError
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
     from rclpy.signals import SignalHandlerOptions
@@ -79,7 +91,7 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
     wanted = [_absolute(t) for t in topics]
     writer = BagWriter(output, compression='' if compression == 'none' else compression,
                        reserve_bytes=RESERVE_BYTES)
-    stop = {'flag': False}
+    stop = {'flag': False, 'closing': False, 'signals': 0, 'count_reached': False}
     failure: list = []
 
     def flush() -> None:
@@ -93,6 +105,7 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
 
     def on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
         stop['flag'] = True
+        stop['signals'] += 1
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
@@ -141,12 +154,12 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
                 seen.add(info.get('publication_sequence_number'))
                 count['n'] += 1
                 if max_messages is not None and count['n'] >= max_messages:
-                    stop['flag'] = True
+                    stop['flag'] = stop['count_reached'] = True
                     return False
                 return True
 
             def callback(data, info):
-                if stop['flag'] or not take(data, info):
+                if (stop['flag'] and not stop['closing']) or not take(data, info):
                     return
                 if seen.received == 1:
                     print(f'record: first message on {name}', file=stderr, flush=True)
@@ -159,10 +172,19 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
                             got = sub.handle.take_message(cls, True)
                     except Exception:  # noqa: BLE001 - destroyed under us at shutdown
                         return
-                    if got is None or stop['flag'] or not take(*got):
+                    if got is None or (stop['flag'] and not stop['closing']) or \
+                            not take(*got):
                         return
 
-            holder.append(node.create_subscription(cls, name, callback, qos, raw=True))
+            def on_lost(status) -> None:
+                seen.dds_lost = max(seen.dds_lost or 0, int(status.total_count))
+
+            try:
+                holder.append(node.create_subscription(
+                    cls, name, callback, qos, raw=True,
+                    event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost)))
+            except UnsupportedEventTypeError:      # a middleware without SAMPLE_LOST
+                holder.append(node.create_subscription(cls, name, callback, qos, raw=True))
             subs[name] = holder[0]
             print(f'record: subscribed to {name} [{type_name}]', file=stderr, flush=True)
 
@@ -191,6 +213,18 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
             time.sleep(PACE_S)     # let messages queue up: taken in batches, not one by one
             if duration_s is not None and time.monotonic() - start >= duration_s:
                 stop['flag'] = True
+        if not failure and not stop['count_reached'] and stop['signals'] < 2:
+            # what already arrived before the stop is recorded: take the queues empty
+            stop['closing'] = True
+            begin = quiet_since = time.monotonic()
+            last = count['n']
+            while stop['signals'] < 2 and not failure:
+                executor.spin_once(timeout_sec=0.01)      # spin first, then judge the time
+                now = time.monotonic()
+                if count['n'] != last:
+                    quiet_since, last = now, count['n']
+                elif now - quiet_since >= CLOSING_QUIET_S or now - begin >= CLOSING_S:
+                    break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -232,6 +266,8 @@ class SequenceTally:
         self.skipped = 0
         self.mixed = False
         self.publishers = 0
+        self.dds_lost: int | None = None
+        """DDS's SAMPLE_LOST count of the subscription (None: not reported)."""
 
     def add(self, seq) -> None:
         self.received += 1
@@ -253,8 +289,12 @@ class SequenceTally:
                     'lost messages not counted')
         if self.first is None:
             return text
-        return (text + f'; publication sequence numbers {self.first}..{self.last}: '
-                f'{self.skipped} lost before record took them')
+        text += (f'; publication sequence numbers {self.first}..{self.last}: '
+                 f'{self.skipped} lost before record took them')
+        if self.dds_lost:
+            text += (f' (DDS reported {self.dds_lost} sample(s) lost: gone from the '
+                     "publisher's history before they reached record)")
+        return text
 
 
 class _TypeRefused(BagError):
