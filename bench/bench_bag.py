@@ -4,20 +4,24 @@ same bag, measured in the same run.
     python bench/bench_bag.py               # 60 minutes of 1 kHz setpoints = 3.6 M messages
     python bench/bench_bag.py --minutes 2   # a trial run
 
-The baseline is the library's bare read of the whole file: ``mcap.reader.make_reader(f)
-.iter_messages()``, every message once, no decoding. It is timed before and after the other
-readers (both figures are printed; the ratios use their mean), so that a change of load during
-the run shows as a spread instead of moving one ratio. Timed on the same file, in the same run:
+The baseline is the library's bare read: ``mcap.reader.make_reader(f).iter_messages()``,
+every message once, no decoding. Each figure is compared with baseline reads next to it in
+time, so that a change of load during the run moves both alike:
 
 * ``BagReader.iter_messages`` (``play``'s read path: one Python tuple per message) and
-  ``BagReader.iter_chunks`` (``process``'s: numpy arrays per chunk), whole file;
+  ``BagReader.iter_chunks`` (``process``'s: numpy arrays per chunk), on the first ``--sample``
+  messages, each timed between two baseline reads of the same messages, ``--reps`` times
+  (median and range printed);
 * ``process`` end to end, as the command line runs it (a subprocess: start-up, reading,
-  decoding, validation, the inverse dynamics, the output bag of 4 messages per setpoint);
-  issue 14 asks for it to be at least as fast as the baseline (ratio >= 1);
-* ``rclpy.serialization.deserialize_message`` per message (first 50,000);
+  decoding, validation, the inverse dynamics, the output bag of 4 messages per setpoint),
+  against baseline reads of the whole file before and after it (both printed, the ratio uses
+  their mean); issue 14 asks for it to be at least as fast as the baseline (ratio >= 1);
+* ``rclpy.serialization.deserialize_message`` per message (first 50,000), against the
+  baseline's read of as many just before;
 * ``record`` of 1 kHz on three topics: messages lost by its own count (gaps in the
-  publishers' sequence numbers after its first message of each) and its CPU per message; with
-  ``--starve K`` the recorder shares one CPU with K busy loops (the publisher runs on another).
+  publishers' sequence numbers after its first message of each; of them, what DDS reported
+  lost in transport) and its CPU per message; with ``--starve K`` (default 4) also with the
+  recorder sharing one CPU with K busy loops (the publisher runs on the other).
 
 The machine (CPU model, CPU count, Python and library versions) and the load average at the
 start and the end are printed as data. The last line is one JSON object.
@@ -126,19 +130,44 @@ def library_read(mcap_file: Path, limit: int | None = None) -> int:
     return n
 
 
-def reader_messages(bag: Path) -> int:
+def reader_messages(bag: Path, limit: int | None = None) -> int:
     from hybrid_robot_dynamics.bag.reader import BagReader
     n = 0
     with BagReader(bag) as r:
         for _ in r.iter_messages():
             n += 1
+            if limit is not None and n >= limit:
+                break
     return n
 
 
-def reader_batches(bag: Path) -> int:
+def reader_batches(bag: Path, limit: int | None = None) -> int:
     from hybrid_robot_dynamics.bag.reader import BagReader
+    n = 0
     with BagReader(bag) as r:
-        return sum(len(a) for _, a in r.iter_chunks())
+        for _, a in r.iter_chunks():
+            n += len(a)
+            if limit is not None and n >= limit:
+                break
+    return n
+
+
+def interleaved(mcap_file: Path, bag: Path, limit: int, reps: int) -> dict[str, list[float]]:
+    """Each reader timed between two baseline reads of the same first ``limit`` messages:
+    B, iter_messages, B, iter_chunks, B, ... Every ratio uses the baselines next to it."""
+    def rate(fn):
+        n, s = timed(fn)
+        return n / s
+    out: dict[str, list[float]] = {'reader_per_message': [], 'reader_batches': []}
+    base = rate(lambda: library_read(mcap_file, limit))
+    for _ in range(reps):
+        for key, fn in (('reader_per_message', reader_messages),
+                        ('reader_batches', reader_batches)):
+            ours = rate(lambda fn=fn: fn(bag, limit))
+            after = rate(lambda: library_read(mcap_file, limit))
+            out[key].append(ours / ((base + after) / 2))
+            base = after
+    return out
 
 
 def rclpy_rate(bag: Path, limit: int) -> tuple[float, int]:
@@ -276,6 +305,9 @@ def main() -> None:
     ap.add_argument('--starve', type=int, default=4, metavar='K',
                     help='also record with the recorder sharing one CPU with K busy loops '
                          '(4; 0: skip)')
+    ap.add_argument('--sample', type=int, default=200_000, metavar='N',
+                    help='messages read per reader comparison (200000)')
+    ap.add_argument('--reps', type=int, default=3, help='reader comparisons (3)')
     ap.add_argument('--publish-only', type=float, help=argparse.SUPPRESS)
     ap.add_argument('--go', help=argparse.SUPPRESS)
     ap.add_argument('--keep', metavar='DIR', help='work in DIR and keep the bags')
@@ -296,10 +328,10 @@ def main() -> None:
         print(f'bag: {n} setpoints at 1 kHz, {size / 2 ** 20:.1f} MiB', flush=True)
 
         library_read(mcap_file, 20_000)          # warm-up: imports, first chunks
-        reader_batches(bag)
+        reader_batches(bag, 20_000)
+        limit = min(n, args.sample)
+        pairs = interleaved(mcap_file, bag, limit, args.reps)
         base_a = timed(lambda: library_read(mcap_file))
-        ours_msg = timed(lambda: reader_messages(bag))
-        ours_batch = timed(lambda: reader_batches(bag))
         cmd = [sys.executable, '-m', 'hybrid_robot_dynamics', 'process', str(bag), '-o',
                str(work / 'outputs')]
         t = time.perf_counter()
@@ -308,31 +340,32 @@ def main() -> None:
         if proc.returncode != 0:
             raise SystemExit(f'process failed (status {proc.returncode})')
         base_b = timed(lambda: library_read(mcap_file))
-        for got, _ in (base_a, ours_msg, ours_batch, base_b):
+        for got, _ in (base_a, base_b):
             assert got == n, (got, n)
-        rate = {k: n / s for k, (_, s) in (('base_a', base_a), ('base_b', base_b),
-                                           ('reader_messages', ours_msg),
-                                           ('reader_batches', ours_batch))}
-        rate['process'] = n / proc_s
+        rate = {'base_a': n / base_a[1], 'base_b': n / base_b[1], 'process': n / proc_s}
         base = (rate['base_a'] + rate['base_b']) / 2
         spread = abs(rate['base_a'] - rate['base_b']) / base
+        t = time.perf_counter()
+        n_lib = library_read(mcap_file, 50_000)
+        lib_50k = n_lib / (time.perf_counter() - t)
         dec, n_dec = rclpy_rate(bag, min(n, 50_000))
-        ratios = {'reader_per_message': rate['reader_messages'] / base,
-                  'reader_batches': rate['reader_batches'] / base,
-                  'process_end_to_end': rate['process'] / base,
-                  'rclpy_deserialize_per_message': dec / base}
+        med = {k: float(np.median(v)) for k, v in pairs.items()}
+        ratios = {**med, 'process_end_to_end': rate['process'] / base,
+                  'rclpy_deserialize_per_message': dec / lib_50k}
+        for key, what in (('reader_per_message', "BagReader.iter_messages (play's read path)"),
+                          ('reader_batches', "BagReader.iter_chunks (process's read path)")):
+            print(f'{what}: {med[key]:.2f} x the mcap library\'s read of the same first {limit}'
+                  f' messages (median of {args.reps}, each between two baseline reads; '
+                  f'range {min(pairs[key]):.2f}-{max(pairs[key]):.2f})', flush=True)
         print(f'baseline, mcap library make_reader().iter_messages() of the whole file: '
-              f'{rate["base_a"]:,.0f} and {rate["base_b"]:,.0f} messages/s (before and after; '
-              f'spread {100 * spread:.0f} %)', flush=True)
-        print(f'BagReader.iter_messages (play\'s read path): {ratios["reader_per_message"]:.2f}'
-              ' x the baseline', flush=True)
-        print(f'BagReader.iter_chunks (process\'s read path): {ratios["reader_batches"]:.2f} x '
-              'the baseline', flush=True)
+              f'{rate["base_a"]:,.0f} and {rate["base_b"]:,.0f} messages/s (before and after '
+              f'process; spread {100 * spread:.0f} %)', flush=True)
         print(f'process end to end ({shlex.join(cmd)}; output bag of 4 messages per setpoint):'
               f' {ratios["process_end_to_end"]:.2f} x the baseline (issue 14: >= 1)',
               flush=True)
         print(f'rclpy deserialize_message per message ({n_dec}): '
-              f'{ratios["rclpy_deserialize_per_message"]:.3f} x the baseline', flush=True)
+              f'{ratios["rclpy_deserialize_per_message"]:.3f} x the library\'s read of '
+              f'{n_lib} messages just before', flush=True)
         records = [record_bench(work, args.record_seconds, 0)]
         if args.starve:
             records.append(record_bench(work, args.record_seconds, args.starve))
@@ -351,6 +384,8 @@ def main() -> None:
             'baseline': 'mcap make_reader(f).iter_messages(), whole file, no decoding',
             'baseline_messages_per_s': [round(rate['base_a']), round(rate['base_b'])],
             'ratios_to_baseline': {k: round(v, 3) for k, v in ratios.items()},
+            'reader_ratio_samples': {k: [round(x, 3) for x in v] for k, v in pairs.items()},
+            'reader_sample_messages': limit,
             'process_seconds': round(proc_s, 3), 'record': records}))
     finally:
         if not args.keep:

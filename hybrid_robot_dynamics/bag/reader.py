@@ -710,6 +710,10 @@ class BagReader:
                                                m.offered_qos_profiles, m.type_description_hash,
                                                reader=self)
         self._luts: list[np.ndarray] = []
+        index = {k: i for i, k in enumerate(self._all)}
+        self._names: dict[str, list[tuple[str, str]]] = {}
+        for k in self._all:
+            self._names.setdefault(k[0], []).append(k)
         for f in self.files:
             lut = np.full(65536, _NO_TOPIC, dtype=np.uint16)
             for cid, ch in sorted(f.channels.items()):
@@ -719,8 +723,13 @@ class BagReader:
                     self._all[key] = TopicInfo(
                         ch.topic, key[1], ch.message_encoding, _channel_qos(ch),
                         ch.metadata.get('topic_type_hash', ''), reader=self)
-                lut[cid] = list(self._all).index(key)
+                    index[key] = len(index)
+                    self._names.setdefault(key[0], []).append(key)
+                lut[cid] = index[key]
             self._luts.append(lut)
+        if len(self._all) >= int(_NO_TOPIC):
+            raise BagFormatError(f'{self.path}: {len(self._all)} topics (names and types); at '
+                                 f'most {int(_NO_TOPIC) - 1} are read')
         self._by_name: dict[str, list[TopicInfo]] = {}
         for k, info in enumerate(self._all.values()):
             info.id = k
@@ -734,7 +743,7 @@ class BagReader:
         key = (topic, type_name)
         if key in self._all:
             return key
-        same = [k for k in self._all if k[0] == topic]
+        same = self._names.get(topic, ())
         if not type_name:
             return same[0] if len(same) == 1 else key
         for k in same:
