@@ -434,3 +434,34 @@ def test_record_takes_what_arrived_before_sigint(tmp_path):
                          f'counted lost:\n{rec.stderr()}'
     assert last - first + 1 == taken + lost
     assert len(_raw(bag, '/tail_probe')) == taken
+
+
+def test_record_log_times_keep_the_arrival_spacing(tmp_path):
+    """500 messages at 1 kHz: record takes them in batches, yet each log time is when the
+    message arrived (DDS's reception time), so the recorded spacing follows the publisher's
+    (the median gap of the log times is near the median gap of the publish times) and play
+    would replay it."""
+    from std_msgs.msg import String
+    bag = tmp_path / 'spacing'
+    rec = Verb('record', '-o', bag, '/spacing_probe')
+    with ros_helpers.RosSide('spacing_side') as side:
+        pub = side.node.create_publisher(String, '/spacing_probe', 1000)
+        try:
+            rec.wait_text('record: subscribed to /spacing_probe')
+            ros_helpers.wait_until(
+                lambda: (pub.publish(String(data='probe')), 'first message on'
+                         in rec.stderr())[1], 20, 'record to take a first message', poll=0.01)
+            t0 = time.monotonic()
+            for i in range(500):
+                delay = t0 + i / 1000 - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                pub.publish(String(data=str(i)))
+            _wait_quiescent(bag)
+        finally:
+            assert rec.stop() == 0, rec.stderr()
+    with BagReader(bag) as r:
+        rows = [(lt, pt) for _, lt, pt, _ in r.iter_messages(['/spacing_probe'])][-500:]
+    log_gap = np.median(np.diff([lt for lt, _ in rows]))
+    pub_gap = np.median(np.diff([pt for _, pt in rows]))
+    assert 0.5 * pub_gap < log_gap < 1.5 * pub_gap, (log_gap, pub_gap)

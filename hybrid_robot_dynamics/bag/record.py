@@ -4,7 +4,8 @@
 Types are discovered from the graph (a topic is subscribed once it has a publisher); the
 subscription takes serialized messages (no deserialization), with the publishers' reliability
 and durability like rosbag2's QoS adaptation, and records their offered QoS. Log time is the
-receive time (system clock), publish time the publisher's source timestamp. A timer closes the
+time DDS received the message (its reception timestamp, system clock; the time record took it
+where the middleware gives none), publish time the publisher's source timestamp. A timer closes the
 pending chunk every ``flush_interval_s`` (default 0.5 s) and rewrites ``metadata.yaml``, so a
 SIGKILL loses at most that much and leaves a readable bag; SIGINT or SIGTERM stops cleanly with
 the file finalised.
@@ -143,9 +144,9 @@ def run_record(output: str, topics: Sequence[str], *, duration_s: float | None =
 
             def take(data, info) -> bool:
                 """Write one message; False once recording must stop."""
-                try:
-                    writer.write(handle, now(), data,
-                                 int(info.get('source_timestamp', 0)) or None)
+                try:   # log time: when DDS received it (batches are taken later)
+                    writer.write(handle, int(info.get('received_timestamp') or 0) or now(),
+                                 data, int(info.get('source_timestamp', 0)) or None)
                 except (BagWriteError, OSError) as err:
                     if not failure:
                         failure.append(err)
