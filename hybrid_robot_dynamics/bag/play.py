@@ -1,11 +1,16 @@
 """``play``: publish a bag's messages with their recorded timing, like ``ros2 bag play``.
 
 Messages go out in log-time order (per chunk, chunks in time order) at the recorded spacing
-divided by ``rate``, as serialized bytes (no deserialization), with the recorded QoS of each
-topic (its first offered profile; reliable, volatile, depth 10 when none is recorded). Before
-the first message the player waits, up to ``wait_for_subscribers_s``, until every topic it
-plays has a matched subscriber, so that a replay loses nothing at the start; after the last one
-it waits for reliable subscribers to acknowledge everything.
+divided by ``rate`` (log times are unsigned 64-bit nanoseconds; a wait longer than
+:data:`LONG_WAIT_S` is announced, and SIGINT ends any wait), as serialized bytes (no
+deserialization), with the recorded QoS of each topic (its first offered profile; reliable,
+volatile, depth 10 when none is recorded). Before the first message the player waits, up to
+``wait_for_subscribers_s``, until every topic it plays has a matched subscriber, so that a
+replay loses nothing at the start; after the last one it waits for reliable subscribers to
+acknowledge everything.
+
+A topic name recorded with several types (two MCAP channels) is refused in one line naming the
+types and their counts (see :func:`_one_type`); the other topics play with ``--topics``.
 """
 
 from __future__ import annotations
@@ -23,6 +28,11 @@ from .reader import BagReader
 ACK_TIMEOUT_S = 5.0
 SETTLE_S = 0.2
 """Pause after the subscribers matched, so that their side of discovery completes too."""
+SLEEP_SLICE_S = 0.1
+"""Waits between messages are slept in slices of at most this, so SIGINT stops play
+promptly whatever the gap."""
+LONG_WAIT_S = 10.0
+"""A wait for the next message longer than this is announced on stderr."""
 
 
 
@@ -77,20 +87,38 @@ def run_play(bag: str, *, rate: float = 1.0, loop: bool = False,
     try:
         for line in reader.warnings:
             print(f'play: warning: {line}', file=stderr, flush=True)
-        names = list(reader.declared_topics())
         if topics:
-            names = [reader.topic(t).name for t in topics]
+            names = list(dict.fromkeys(_one_type(reader, t).name for t in topics))
+        else:
+            names = list(dict.fromkeys(t.name for t in reader.declared_topics()))
+            for name in names:
+                _one_type(reader, name)
         resolved = {}
         for src, dst in remaps.items():
-            try:
-                resolved[reader.topic(src).name] = dst
-            except TopicError:
-                raise TopicError(f'{bag}: --remap {src}: no such topic in the bag') from None
+            found = reader.topics_named(src)
+            if not found:
+                raise TopicError(f'{bag}: --remap {src}: no such topic in the bag')
+            resolved[found[0].name] = dst
         remaps = resolved
         return _play(reader, names, rate, loop, remaps, wait_for_subscribers_s,
                      max(1, min_subscribers), stderr, node_name)
     finally:
         reader.close()
+
+
+def _one_type(reader, name: str):
+    """The topic ``name``, which must have one type in the bag. A name recorded with several
+    types is refused: ``ros2 bag play`` (Jazzy) creates one publisher per topic name, of the
+    first type it lists, and publishes every message of that name on it, the other types'
+    bytes included; and one DDS participant cannot offer one topic with two types."""
+    try:
+        return reader.topic(name)
+    except TopicError as err:
+        if len(reader.topics_named(name)) < 2:
+            raise
+        raise TopicError(f'{err}; play publishes each topic with one type (ros2 bag play '
+                         'would publish them all with the first), so it refuses this topic: '
+                         'leave it out with --topics') from None
 
 
 def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name) -> int:
@@ -141,16 +169,25 @@ def _play(reader, names, rate, loop, remaps, wait_s, min_subs, stderr, node_name
         passes = 0
         while not stop['flag'] and (passes == 0 or loop):
             passes += 1
-            t0 = None
+            t0 = prev = None
             wall0 = time.monotonic()
             for topic, log_time, _, data in reader.iter_messages(names):
                 if stop['flag']:
                     break
                 if t0 is None:
-                    t0 = log_time
-                delay = wall0 + (log_time - t0) / 1e9 / rate - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+                    t0 = prev = log_time
+                # log times are unsigned integers (ns): the differences are exact
+                due = wall0 + (log_time - t0) / 1e9 / rate
+                if due - time.monotonic() > LONG_WAIT_S:
+                    print(f'play: next message (on {topic}, log time {log_time} ns) is '
+                          f'{(log_time - prev) / 1e9:.9g} s after the previous one; waiting '
+                          f'{due - time.monotonic():.9g} s at rate {rate:g} (SIGINT stops)',
+                          file=stderr, flush=True)
+                while not stop['flag'] and (delay := due - time.monotonic()) > 0:
+                    time.sleep(min(delay, SLEEP_SLICE_S))
+                if stop['flag']:
+                    break
+                prev = log_time
                 pubs[topic].publish(data)
                 sent += 1
             if t0 is None:

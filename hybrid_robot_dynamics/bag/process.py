@@ -2,13 +2,16 @@
 
 Reads the setpoint topic without DDS and without rclpy (the setpoint codec,
 :mod:`..codec.setpoint`: numpy in bulk, the same decoding and checks as the node), computes
-all outputs with the batch
-library, and writes a bag of the node's output topics (``/actuator_forces``,
-``/actuator_powers``, ``/actuator_states``, ``/lock_torque``), each message at its setpoint's
-log time, the JointState and the WrenchStamped stamped with the setpoint's ``header.stamp``.
-The output is written under a temporary name beside the target and renamed at the end, so a
-failed run leaves nothing at the output path. Rejected setpoints are counted and reported; the
-rest are processed.
+all outputs with the batch library, and writes a bag of the node's output topics
+(``/actuator_forces``, ``/actuator_powers``, ``/actuator_states``, ``/lock_torque``), each
+message at its setpoint's log time, the JointState and the WrenchStamped stamped with the
+setpoint's ``header.stamp``. The output is written under a temporary name beside the target
+and renamed at the end, so a failed run leaves nothing at the output path; a run that
+computes no setpoint (none in the bag, a bag cut off inside its only chunk, every setpoint
+rejected) is a failure that says why. Rejected setpoints are counted and reported; the rest
+are processed. Only the setpoint type is decoded: where the setpoint topic's name was
+recorded with other types too (other MCAP channels), their messages are counted and reported
+as left out.
 
 Limits (``limits.*``) are handled as the node does by ``limits.on_violation``: ``reject``
 counts a sample beyond a limit as rejected (reason: the violation's ``describe()``);
@@ -38,7 +41,7 @@ from ..errors import HybridRobotError
 from ..limits import check_limits, clamp_forces, has_limits
 from ..model import RobotModel
 from ..params import spec as param_spec
-from .errors import BagExistsError
+from .errors import BagError, BagExistsError
 from .reader import BagReader
 from .writer import MESSAGE_OPCODE, BagWriter, message_block_dtype
 
@@ -103,6 +106,8 @@ class ProcessReport:
     first_clamped: list = field(default_factory=list)
     seconds: float = 0.0
     csv: str | None = None
+    left_out: dict = field(default_factory=dict)
+    """Messages of other types on the setpoint topic's name (type -> count), not decoded."""
 
     def summary(self) -> str:
         rate = self.total / self.seconds if self.seconds > 0 else float('inf')
@@ -112,6 +117,10 @@ class ProcessReport:
         if self.rejected:
             lines.append(f'rejected {self.rejected} setpoint(s); first: ' + '; '.join(
                 f'#{i}: {r}' for i, r in self.first_rejections))
+        for type_name, n in self.left_out.items():
+            lines.append(f'left out {n} message(s) of type {type_name} on {self.topic}: the '
+                         'topic name was recorded with that type too; only '
+                         f'{interface.SETPOINT.type} is decoded')
         if self.clamped:
             lines.append(f'clamped the forces of {self.clamped} setpoint(s) to the limits '
                          '(limits.on_violation: clamp); first: ' + '; '.join(
@@ -275,8 +284,9 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
         raise BagExistsError(f'{csv}: is a directory')
     with BagReader(bag) as reader, contextlib.ExitStack() as outputs:
         topic = reader.topic(setpoint_topic, interface.SETPOINT.type)
-        for line in reader.warnings:
-            print(f'warning: {line}', file=stderr, flush=True)
+        # the reader's warnings are printed once a setpoint was computed; a run that
+        # computes nothing fails with the first of them in its one line
+        held = list(reader.warnings)
         report = ProcessReport(str(bag), topic.name, str(target), csv=csv)
         tmp = outputs.enter_context(atomic_dir(target))
         csv_tmp = outputs.enter_context(atomic_path(csv)) if csv is not None else None
@@ -284,7 +294,10 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
                            create=False)
         try:
             enc = OutputEncoder(writer, base_frame)
-            bar = Progress(reader.expected_count(topic.name), stderr, progress)
+            bar = Progress(reader.expected_count(topic), stderr, progress)
+            # the setpoint topic's name recorded with other types too: their channels are
+            # read only to count what is left out (never decoded)
+            others = [t for t in reader.topics_named(topic.name) if t.id != topic.id]
             table = [] if csv else None
             pending: list = []
             pending_n = 0
@@ -311,11 +324,22 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
                     if len(hits):
                         good = good.take(keep)
                 report.processed += len(good)
+                if report.processed and held:
+                    for line in held:
+                        print(f'warning: {line}', file=stderr, flush=True)
+                    held.clear()
                 enc.write(good.log_time, good.publish_time, good.stamp_ns, res)
                 if table is not None:
                     table.append((good.stamp_ns, res))
 
-            for _, arrays in reader.iter_chunks([topic.name]):
+            for _, arrays in reader.iter_chunks([topic, *others]):
+                if others and len(arrays):
+                    mine = arrays.channel == topic.id
+                    for o in others:
+                        n_other = int(np.count_nonzero(arrays.channel == o.id))
+                        if n_other:
+                            report.left_out[o.type] = report.left_out.get(o.type, 0) + n_other
+                    arrays = arrays.select(mine)
                 if not len(arrays):
                     continue
                 sp, rej = decode_setpoints(arrays, index, model.h, base_frame, max_points)
@@ -333,6 +357,8 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
             bar.done()
             report.first_rejections.sort()
             report.first_rejections = report.first_rejections[:MAX_REPORTED]
+            if not report.processed:
+                raise _nothing_computed(bag, reader, topic, report, held)
             if table is not None:
                 _write_csv(csv_tmp, table, csv_writer)
             writer.close()
@@ -341,6 +367,23 @@ def process_bag(bag: str | os.PathLike, output: str | os.PathLike, model: RobotM
             raise
     report.seconds = time.perf_counter() - t0
     return report
+
+
+def _nothing_computed(bag, reader: BagReader, topic, report: ProcessReport,
+                      warnings: list) -> BagError:
+    """The one-line error of a run that computed no setpoint: why (no message, or every
+    setpoint rejected, with the first reasons), and the first damage the reader stepped
+    over."""
+    if report.total == 0:
+        listed = reader.expected_count(topic) if reader.metadata is not None else 0
+        why = (f'0 messages on {topic.name} in the bag\'s files'
+               + (f' (metadata.yaml lists {listed})' if listed else ''))
+    else:
+        why = (f'all {report.total} setpoints on {topic.name} were rejected; first: '
+               + '; '.join(f'#{i}: {r}' for i, r in report.first_rejections[:3]))
+    if warnings:
+        why += f'; {warnings[0]}'
+    return BagError(f'{bag}: no setpoint computed: {why}; nothing written')
 
 
 def _reject(report: ProcessReport, index: int, reason: str) -> None:
