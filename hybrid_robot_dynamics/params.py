@@ -196,8 +196,8 @@ table; ``base_frame`` is the node's)."""
 SIM_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('sim.timestep', DOUBLE, 1e-4, 's',
               'physics time step of the simulated robot (MuJoCo); 1e-4 s with RK4 keeps the '
-              'open-loop robot within 1e-4 m of the library\'s motion over 3 s', low=0.0,
-              high=0.01, low_open=True),
+              'open-loop robot within 1e-4 m of the library\'s motion over 3 s; at most 100 '
+              'steps per sim.control_period_s', low=0.0, high=0.01, low_open=True),
     ParamSpec('sim.integrator', STRING, 'RK4', '',
               'MuJoCo integrator: "RK4" (4th-order Runge-Kutta, what the open-loop accuracy '
               'needs), "implicitfast", "implicit" or "Euler" (semi-implicit)',
@@ -229,8 +229,8 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
               'received (deterministic, as fast as the machine allows)'),
     ParamSpec('sim.control_period_s', DOUBLE, 1e-3, 's',
               'control period: how long one command is held (lockstep advances this much '
-              'per command); a whole number of sim.timestep', low=0.0, high=1.0,
-              low_open=True),
+              'per command); a whole number of sim.timestep (at most 100 of them) and of '
+              'nanoseconds', low=1e-4, high=1.0),
 )
 """The simulated robot's own settings (``hybrid_robot_dynamics.sim``); the robot itself comes
 from :data:`MODEL_PARAMETERS`."""

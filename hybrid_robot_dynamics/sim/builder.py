@@ -58,6 +58,14 @@ LINK_INERTIA = np.diag([0.02, 0.02, 0.04])
 disc in the platform's plane, so that a flat platform (J_zz = J_xx + J_yy) stays flat. A
 weld's softness grows with the inverse inertia too, so it must not be small."""
 
+MAX_STEPS_PER_CONTROL = 100
+"""Most physics steps one control period may take (``sim.control_period_s / sim.timestep``).
+One command of the simulated robot (a lockstep callback, a quarter of a real-time tick's
+catch-up) costs this many MuJoCo steps: at the 50-80 us an RK4 step takes on a loaded 2-core
+machine, at most about 8 ms, so parameter requests, diagnostics and SIGINT are served within
+a few control periods of a 1 kHz loop. It allows a step ten times finer than the default at
+1 kHz, and the table's longest period (1 s) at its longest step (0.01 s)."""
+
 _INTEGRATORS = {
     'RK4': mujoco.mjtIntegrator.mjINT_RK4,
     'implicitfast': mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
@@ -99,9 +107,21 @@ def sim_settings(overrides: Mapping[str, Any] | None = None) -> SimSettings:
     dt = v['sim.timestep']
     period = v['sim.control_period_s']
     n = round(period / dt)
+    if n > MAX_STEPS_PER_CONTROL:
+        raise ParameterError(
+            'sim.timestep', dt,
+            f'sim.control_period_s {period:g} s / sim.timestep {dt:g} s = {n} physics steps '
+            f'per control period, allowed at most {MAX_STEPS_PER_CONTROL} (the work one '
+            f'command costs): make sim.timestep at least {period / MAX_STEPS_PER_CONTROL:g} '
+            's or sim.control_period_s shorter')
     if n < 1 or abs(n * dt - period) > 1e-9 * period:
         raise ParameterError('sim.control_period_s', period,
                              f'must be a whole number of sim.timestep ({dt:g} s)')
+    ns = period * 1e9
+    if abs(ns - round(ns)) > 1e-3:
+        raise ParameterError('sim.control_period_s', period,
+                             'must be a whole number of nanoseconds (the unit of /clock and '
+                             'of every stamp)')
     for name in ('sim.payload_inertia', 'sim.lower_platform_inertia'):
         d = v[name]
         for i in range(3):
