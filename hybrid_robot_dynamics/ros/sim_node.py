@@ -35,8 +35,11 @@ Timing:
   the wall clock in whole control periods (at most :data:`MAX_CATCHUP_PERIODS` per tick; a
   larger backlog is dropped and shows as a real-time factor below 1), then publishes the
   newest state once. Stamps: the wall-clock (ROS) time of the state.
-* ``sim.lockstep: true``: each valid command advances exactly one control period: ``/clock``
-  is published first (the other processes compute the next instant's reference while the
+* ``sim.lockstep: true``: each valid command advances exactly one control period. ``/clock``
+  is the sum of the control periods stepped, in integer nanoseconds (a control period is a
+  whole number of them), so it only moves forward, by exactly what was simulated; a change of
+  ``sim.control_period_s`` changes the next increments, never the time already passed. It is
+  published first (the other processes compute the next instant's reference while the
   plant steps), then the state. The rest of the loop runs on
   ``use_sim_time``, so it is deterministic and as fast as the machine allows. Before the first
   command the clock ticks one control period every :data:`LOCKSTEP_IDLE_S` of wall time with
@@ -200,7 +203,10 @@ class SimNode(Node):
         self._running = False  # integrating (after the first valid command)
         self._diverged: str | None = None
         self._residual = math.nan
-        self._ticks = 0  # lockstep: clock = ticks * period
+        # lockstep: the simulation time in integer ns, the sum of the control periods
+        # stepped (or ticked, held, before the first command); a change of the period only
+        # changes the next increment
+        self._clock_ns = 0
         self._pending_step = False  # lockstep: a command waits for its lock torque
         self._pending_mono = 0.0
         self._lock_late = 0
@@ -260,7 +266,7 @@ class SimNode(Node):
     def _configure(self, values: dict) -> None:
         self._lockstep = bool(values['sim.lockstep'])
         self._period = float(values['sim.control_period_s'])
-        self._period_ns = round(self._period * 1e9)
+        self._period_ns = round(self._period * 1e9)  # exact: sim_settings checked it
         self._use_lock_torque = (bool(values['sim.apply_lock_torque'])
                                  and not bool(values['sim.translation_lock']))
 
@@ -374,7 +380,7 @@ class SimNode(Node):
     def _try_lockstep_step(self) -> None:
         if not self._pending_step or self._diverged is not None:
             return
-        now_ns = self._ticks * self._period_ns
+        now_ns = self._clock_ns
         if self._use_lock_torque and self._lock_stamp_ns != now_ns:
             if time.monotonic() - self._pending_mono < COMMAND_TIMEOUT_S:
                 return  # the watchdog retries; the lock torque of this instant is on its way
@@ -382,18 +388,18 @@ class SimNode(Node):
         self._pending_step = False
         # the clock first: the next instant's setpoint and reference (which do not depend on
         # the state) are computed by the other processes while the plant steps to it
-        self._ticks += 1
+        self._clock_ns += self._period_ns
         self._publish_clock()
         if self._advance(1):
-            self._publish_state(self._ticks * self._period_ns)
+            self._publish_state(self._clock_ns)
 
     @runtime.guarded
     def _on_idle_tick(self) -> None:
         """Lockstep before the first command: advance the clock, the plant held."""
         if self._running:
             return
-        self._ticks += 1
-        self._publish_state(self._ticks * self._period_ns)  # first: the state of the instant
+        self._clock_ns += self._period_ns
+        self._publish_state(self._clock_ns)  # first: the state of the instant
         self._publish_clock()
 
     @runtime.guarded
@@ -429,7 +435,7 @@ class SimNode(Node):
     # -- outputs ------------------------------------------------------------------------------
 
     def _now_ns(self) -> int:
-        return self._ticks * self._period_ns if self._lockstep \
+        return self._clock_ns if self._lockstep \
             else self.get_clock().now().nanoseconds
 
     def _publish_state(self, ns: int) -> None:
@@ -465,7 +471,7 @@ class SimNode(Node):
             self._pub_markers.publish(self._markers(stamp, G, q, yaw))
 
     def _publish_clock(self) -> None:
-        self._clock_msg.clock = _stamp(self._ticks * self._period_ns)
+        self._clock_msg.clock = _stamp(self._clock_ns)
         self._pub_clock.publish(self._clock_msg)
 
     def _markers(self, stamp, G, q, yaw) -> MarkerArray:
@@ -579,6 +585,7 @@ class SimNode(Node):
             ('state', 'diverged' if self._diverged is not None else
              'running' if self._running else 'waiting for the first command'),
             ('sim time (s)', f'{self._plant.time:.9g}'),
+            ('clock (ns)', str(self._clock_ns) if self._lockstep else ''),
             ('real-time factor', f'{self._rtf:.6g}'),
             ('constraint residual (m)', f'{self._residual:.6g}'),
             ('commands received', str(self._received)),
