@@ -221,6 +221,13 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
               'upper platform\'s Jp, the paper\'s two platforms being alike); it matters '
               'only with sim.translation_lock false, when the platform can yaw', low=0.0,
               length=3),
+    ParamSpec('sim.constraint_time_constant_s', DOUBLE, 1e-4, 's',
+              'time constant of the loop closures\' stabilisation (MuJoCo solref, critically '
+              'damped): how fast a closure error is pulled back. Smaller is stiffer: 1e-4 '
+              'keeps the open loop without the translation lock within 1e-4 m over 3 s, 1e-3 '
+              'lets it drift up to 3e-3 m. At least sim.timestep with RK4, 2 sim.timestep '
+              'with the other integrators (below that they go unstable)', low=0.0,
+              high=0.02, low_open=True),
     ParamSpec('sim.max_residual_m', DOUBLE, 1e-3, 'm',
               'loop-closure residual above which the simulation counts as diverged and stops '
               'stepping', low=0.0, low_open=True),

@@ -48,7 +48,8 @@ def test_the_bound_itself_is_accepted_and_the_default_is_well_inside():
     assert sim_settings().steps_per_control == 10
     # the table's extremes are consistent with the bound: the longest control period at the
     # longest step
-    s = sim_settings({'sim.timestep': 0.01, 'sim.control_period_s': 1.0})
+    s = sim_settings({'sim.timestep': 0.01, 'sim.control_period_s': 1.0,
+                      'sim.constraint_time_constant_s': 0.01})
     assert s.steps_per_control == MAX_STEPS_PER_CONTROL
 
 

@@ -607,6 +607,8 @@ class SimNode(Node):
             ('divergence', self._diverged or ''),
             ('sim.timestep', f'{self._values["sim.timestep"]:g}'),
             ('sim.integrator', self._values['sim.integrator']),
+            ('sim.constraint_time_constant_s',
+             f'{self._values["sim.constraint_time_constant_s"]:g}'),
             ('sim.control_period_s', f'{self._period:g}'),
             ('sim.translation_lock', str(self._values['sim.translation_lock']).lower()),
             ('sim.payload_mass', f'{self._values["sim.payload_mass"]:g}'),

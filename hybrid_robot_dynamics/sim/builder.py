@@ -27,9 +27,13 @@ where every joint coordinate is 0; frames and signs are the library's, see
   in a link body of :data:`LINK_MASS` kg of the platform's mass, welded to the platform. A
   weld's softness scales with the bodies' inverse weights, so the link must not be light;
   the platform's own mass and inertia are reduced to keep the totals.
-* Equalities are made stiff (:data:`EQ_SOLREF`, :data:`EQ_SOLIMP`), contacts (and constraint
-    islands) are disabled, the Jacobian is dense, the Newton solver runs to 1e-14, and the
-  integrator and step come from ``sim.integrator`` and ``sim.timestep``.
+* Equalities are made stiff: solref (``sim.constraint_time_constant_s``, critical damping),
+  :data:`EQ_SOLIMP`; MuJoCo's ``refsafe`` (which would raise any time constant below two
+  steps to two steps) is off, so the constant given is the one used, and
+  :func:`sim_settings` refuses one an integrator does not survive
+  (:data:`MIN_TIME_CONSTANT_STEPS`). Contacts (and constraint islands) are disabled, the
+  Jacobian is dense, the Newton solver runs to 1e-14, and the integrator and step come from
+  ``sim.integrator`` and ``sim.timestep``.
 """
 
 from __future__ import annotations
@@ -46,8 +50,14 @@ from ..errors import ParameterError
 from ..kinematics import joint_positions
 from ..model import LEG_NAMES, RobotModel
 
-EQ_SOLREF = (0.001, 1.0)
-"""solref of every loop-closure equality: time constant 1 ms, critical damping."""
+EQ_DAMPING_RATIO = 1.0
+"""Damping ratio of every loop-closure equality's solref (critical); its time constant is
+``sim.constraint_time_constant_s``."""
+MIN_TIME_CONSTANT_STEPS = {'RK4': 1.0, 'implicitfast': 2.0, 'implicit': 2.0, 'Euler': 2.0}
+"""Smallest ``sim.constraint_time_constant_s`` per ``sim.timestep`` for each integrator.
+Measured on the closed loop of ``general``: RK4 holds the closures at 0.5 steps; Euler,
+implicit and implicitfast diverge within 30 steps at 0.5 and 1 step and hold at 2 (MuJoCo's
+own ``refsafe`` rule)."""
 EQ_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 """solimp of every loop-closure equality: impedance 0.9999 at any violation."""
 LINK_MASS = 1.0
@@ -84,6 +94,7 @@ class SimSettings:
 
     timestep: float
     integrator: str
+    constraint_time_constant_s: float
     translation_lock: bool
     apply_lock_torque: bool
     payload_mass: float
@@ -117,6 +128,14 @@ def sim_settings(overrides: Mapping[str, Any] | None = None) -> SimSettings:
     if n < 1 or abs(n * dt - period) > 1e-9 * period:
         raise ParameterError('sim.control_period_s', period,
                              f'must be a whole number of sim.timestep ({dt:g} s)')
+    tc = v['sim.constraint_time_constant_s']
+    integrator = v['sim.integrator']
+    ratio = MIN_TIME_CONSTANT_STEPS[integrator]
+    if tc < ratio * dt * (1.0 - 1e-12):
+        raise ParameterError('sim.constraint_time_constant_s', tc,
+                             f'below {ratio:g} x sim.timestep ({ratio * dt:g} s at sim.timestep '
+                             f'{dt:g} s): the {integrator} integrator does not hold the loop '
+                             'closures that stiff; raise it, or make sim.timestep smaller')
     ns = period * 1e9
     if abs(ns - round(ns)) > 1e-3:
         raise ParameterError('sim.control_period_s', period,
@@ -129,7 +148,7 @@ def sim_settings(overrides: Mapping[str, Any] | None = None) -> SimSettings:
                 raise ParameterError(name, d, f'violates the triangle inequality: element '
                                      f'{i} ({d[i]:g}) exceeds the sum of the other two')
     return SimSettings(
-        timestep=dt, integrator=v['sim.integrator'],
+        timestep=dt, integrator=integrator, constraint_time_constant_s=tc,
         translation_lock=v['sim.translation_lock'],
         apply_lock_torque=v['sim.apply_lock_torque'], payload_mass=v['sim.payload_mass'],
         payload_inertia=tuple(v['sim.payload_inertia']),
@@ -249,9 +268,11 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
     opt.gravity = np.array(model.gravity, dtype=float)
     # no contacts; no constraint islands (one island of 18-27 rows: discovering it only
     # costs time)
-    # never an automatic reset to the home pose on a bad state: the plant reports divergence
+    # never an automatic reset to the home pose on a bad state: the plant reports divergence;
+    # no refsafe: the closures' time constant is the one given (sim_settings bounds it)
     opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) \
-        | int(mujoco.mjtDisableBit.mjDSBL_ISLAND) | int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        | int(mujoco.mjtDisableBit.mjDSBL_ISLAND) | int(mujoco.mjtDisableBit.mjDSBL_AUTORESET) \
+        | int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
     opt.jacobian = int(mujoco.mjtJacobian.mjJAC_DENSE)
     opt.solver = int(mujoco.mjtSolver.mjSOL_NEWTON)
     opt.iterations = 50
@@ -359,7 +380,7 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
         eq = spec.add_equality(name=f'loop_{leg}', type=eq_type,
                                objtype=mujoco.mjtObj.mjOBJ_SITE,
                                name1=f'{leg}_S4_leg', name2=f'{leg}_S4_platform')
-        eq.solref = np.array(EQ_SOLREF)
+        eq.solref = np.array([sim.constraint_time_constant_s, EQ_DAMPING_RATIO])
         eq.solimp = np.array(EQ_SOLIMP)
         # site-based: the two sites' frames coincide when closed; torquescale stays 1
         act = spec.add_actuator(name=f'actuator_{leg}', target=f'{leg}_slide',
