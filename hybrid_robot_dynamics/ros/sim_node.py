@@ -51,6 +51,11 @@ If the simulation diverges (non-finite state, loop-closure residual above
 ``sim.max_residual_m``) it stops stepping and publishing states, reports ERROR with the
 reason, and stays up; a parameter change rebuilds the plant.
 
+End stops: a stroke stops at an end of its cylinder (-l1 or l2 - l1), as on the real robot
+(:mod:`..sim.plant`), and the simulation goes on. While a leg is at a stop the diagnostics say
+ERROR, naming each such leg, the end and the stroke; after it has left, WARN with the first
+stop reached, until a parameter change rebuilds the plant.
+
 Parameters: a change is validated whole by building the new plant from the whole new
 parameter set; it is refused with the reason naming the parameter and value, or swapped in
 whole -- the new plant starts at the current platform pose, at rest, held until the next
@@ -202,6 +207,7 @@ class SimNode(Node):
         self._last_command_mono: float | None = None
         self._running = False  # integrating (after the first valid command)
         self._diverged: str | None = None
+        self._stops: list = []  # (leg, end, stroke) of the legs at an end stop, last step
         self._residual = math.nan
         # lockstep: the simulation time in integer ns, the sum of the control periods
         # stepped (or ticked, held, before the first command); a change of the period only
@@ -362,6 +368,8 @@ class SimNode(Node):
             t_before = plant.time
             plant.advance(f, lock_torque=tau)
             self._applied = f
+            if plant.at_end_stop or self._stops:
+                self._update_stops()
             if plant.diverged is not None:
                 self._diverge(plant.diverged)
                 return False
@@ -370,6 +378,21 @@ class SimNode(Node):
                               f'acceleration) after t = {t_before:.6g} s and reset it')
                 return False
         return True
+
+    def _update_stops(self) -> None:
+        stops = self._plant.end_stops() if self._plant.at_end_stop else []
+        changed = [s[:2] for s in stops] != [s[:2] for s in self._stops]
+        self._stops = stops
+        if changed:
+            if stops:
+                self.get_logger().error(f'end stop: {self._stops_text()}',
+                                        throttle_duration_sec=LOG_THROTTLE_S)
+            self._mark_diagnostics()
+
+    def _stops_text(self) -> str:
+        lo, hi = self._plant.layout.stroke_range
+        return '; '.join(f'leg {leg} at the {end} end of its cylinder (stroke {lam:.6g} m, '
+                         f'range [{lo:.6g}, {hi:.6g}] m)' for leg, end, lam in self._stops)
 
     def _diverge(self, reason: str) -> None:
         self._diverged = reason
@@ -545,6 +568,8 @@ class SimNode(Node):
     def _level(self) -> tuple[int, str]:
         if self._diverged is not None:
             return ERROR, f'simulation diverged, stopped: {self._diverged}'
+        if self._stops:
+            return ERROR, f'end stop: {self._stops_text()}'
         if self._last_refused:
             e = self._last_error
             return WARN, (f'command refused, holding the last good command: {e.field}: ' \
@@ -556,6 +581,8 @@ class SimNode(Node):
             return WARN, (f'stale input: no valid command for {age:.3g} s, holding the last '
                           'command' + (' (lockstep: time stands still)' if self._lockstep
                                        else ''))
+        if self._plant.end_stop is not None:
+            return WARN, f'an end stop was reached: {self._plant.end_stop}'
         if not self._lockstep and math.isfinite(self._rtf) and self._rtf < 0.9:
             return WARN, f'slower than real time (real-time factor {self._rtf:.3g})'
         return OK, f'running ({"lockstep" if self._lockstep else "real time"})'
@@ -605,6 +632,9 @@ class SimNode(Node):
             ('real-time ticks', str(self._tick_count)),
             ('longest tick gap (s)', f'{self._max_tick_gap:.6g}'),
             ('divergence', self._diverged or ''),
+            ('end stops now', self._stops_text() if self._stops else ''),
+            ('end stop hits', str(self._plant.end_stop_hits)),
+            ('first end stop', self._plant.end_stop or ''),
             ('sim.timestep', f'{self._values["sim.timestep"]:g}'),
             ('sim.integrator', self._values['sim.integrator']),
             ('sim.constraint_time_constant_s',
@@ -661,6 +691,7 @@ class SimNode(Node):
         self._configure(values)
         self._update_lock_subscription()
         self._diverged = None
+        self._stops = []
         self._running = False  # held at the new plant's pose until the next command
         self._pending_step = False
         self._applied = np.zeros(6)

@@ -12,7 +12,11 @@ where every joint coordinate is 0; frames and signs are the library's, see
   J2 in the cylinder frame [u, n, u x n]; a *piston* body on a slide joint along u, whose
   coordinate is the actuator displacement lambda (0 at home, > 0 longer), J3 in the piston
   frame [n, u x n, u]. Its origin is S4. A motor with gear 1 drives each slide: a positive
-  force pushes the leg longer, as the library's f does. With ``inertia.reference: joint`` the
+  force pushes the leg longer, as the library's f does. The slide has the cylinder's end
+  stops: a joint limit at [-l1, l2 - l1] (the piston's inner end at the cylinder's base, or
+  at its open end), as stiff as the closures (``sim.constraint_time_constant_s``,
+  :data:`EQ_SOLIMP`). Out of reach, a limit adds no constraint row: a motion inside the
+  stroke is integrated exactly as without it. With ``inertia.reference: joint`` the
   given tensors (about S1 and S3) are moved to the mass centres first.
 * **The platforms.** The lower platform (centre G) has three slide joints with
   ``sim.translation_lock`` (it only translates, the paper's ideal guide) or a free joint
@@ -169,9 +173,12 @@ class PlantLayout:
     ``slide_dof`` (6,); ``link_qpos``/``link_dof`` (3, 2) the lower legs' platform-side
     hinges (n, then the platform's vertical), or None with the lock. ``site_pairs`` (6, 2):
     the leg's and the platform's S4 site of each loop; ``welded`` (6,) bool: that loop is a
-    weld (orientation closed too). ``home_cylinder`` (6, 3, 3): cylinder frames [u, n, w] at
-    home (base frame); ``first_axes`` (6, 3); ``link_home`` (6, 3, 3): the piston frame at
-    home (the link's frame relative to the piston is its transpose).
+    weld (orientation closed too); ``closure_rows``: the constraint rows of the closures
+    (3 a connect, 6 a weld), so that any more rows are end stops. ``slide_joints`` (6,) the
+    slides' joint ids; ``stroke_range`` (min, max) m their end stops. ``home_cylinder``
+    (6, 3, 3): cylinder frames [u, n, w] at home (base frame); ``first_axes`` (6, 3);
+    ``link_home`` (6, 3, 3): the piston frame at home (the link's frame relative to the
+    piston is its transpose).
     """
 
     translation_lock: bool
@@ -193,6 +200,9 @@ class PlantLayout:
     first_axes: np.ndarray
     piston_home: np.ndarray
     actuators: np.ndarray
+    slide_joints: np.ndarray
+    stroke_range: tuple[float, float]
+    closure_rows: int
 
 
 def central_inertia(tensor: np.ndarray, mass: float, c: np.ndarray) -> np.ndarray:
@@ -360,8 +370,15 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
         _set_inertial(cyl, cyl_mass, cyl_com, cyl_J)
         pis = cyl.add_body(name=f'piston_{leg}', pos=[model.L0, 0.0, 0.0],
                            quat=_quat(_PISTON_IN_CYLINDER))
-        pis.add_joint(name=f'{leg}_slide', type=mujoco.mjtJoint.mjJNT_SLIDE,
-                      axis=[0.0, 0.0, 1.0])
+        slide = pis.add_joint(name=f'{leg}_slide', type=mujoco.mjtJoint.mjJNT_SLIDE,
+                              axis=[0.0, 0.0, 1.0])
+        # the cylinder's end stops (lambda = -l1: the piston's inner end at S1; l2 - l1: at
+        # the cylinder's open end)
+        slide.limited = int(mujoco.mjtLimited.mjLIMITED_TRUE)
+        slide.range = np.array([model.stroke_min, model.stroke_max])
+        slide.margin = 0.0
+        slide.solref_limit = np.array([sim.constraint_time_constant_s, EQ_DAMPING_RATIO])
+        slide.solimp_limit = np.array(EQ_SOLIMP)
         _set_inertial(pis, m3, [0.0, 0.0, -model.l3 / 2], J3c)
         plat_site = plat_body.add_site(name=f'{leg}_S4_platform', pos=plat_pos)
         if i < 3 and not lock:
@@ -436,7 +453,10 @@ def _layout(mj: mujoco.MjModel, model: RobotModel, lock: bool, R0: np.ndarray) -
         home_cylinder=R0, first_axes=np.array(model.first_axes),
         piston_home=np.einsum('kij,jl->kil', R0, _PISTON_IN_CYLINDER),
         actuators=np.array([mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_ACTUATOR,
-                                              f'actuator_{leg}') for leg in LEG_NAMES]))
+                                              f'actuator_{leg}') for leg in LEG_NAMES]),
+        slide_joints=np.array([jid(f'{leg}_slide') for leg in LEG_NAMES]),
+        stroke_range=(float(model.stroke_min), float(model.stroke_max)),
+        closure_rows=sum(6 if not lock and i < 3 else 3 for i in range(6)))
 
 
 def integrator_names() -> tuple[str, ...]:

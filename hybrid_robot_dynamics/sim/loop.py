@@ -69,7 +69,9 @@ class LoopResult:
     Series (M samples): ``t`` (M,) s; ``stroke_error`` (M, 6) lambda - lambda_ref, m;
     ``position_error`` (M,) |G - G_ref| m; ``orientation_error`` (M,) angle of
         Q_ref^T Q, rad; ``lower_yaw`` (M,) rad (unwrapped); ``feedback`` (M, 6) the PD part of the
-    command, N (zero open loop); ``command`` (M, 6) the force applied, N.
+    command, N (zero open loop); ``command`` (M, 6) the force applied, N. ``diverged``: the
+    plant's divergence, ``end_stop``: the first end stop of a cylinder the run reached (leg,
+    end, stroke, time), each None when none.
     """
 
     mode: str
@@ -88,6 +90,7 @@ class LoopResult:
     figures: dict = field(default_factory=dict)
     """The peaks and the rms of the whole run (accumulated as it ran: the series may not
     have been kept)."""
+    end_stop: str | None = None
 
     def summary(self) -> dict:
         """The figures of the run (the CLI's JSON line)."""
@@ -107,6 +110,7 @@ class LoopResult:
             'mode': self.mode,
             'scenario': self.scenario,
             'diverged': self.diverged,
+            'end_stop': self.end_stop,
         }
 
 
@@ -263,7 +267,8 @@ class _Recorder:
         return LoopResult(mode, scenario, rows[:, 0], rows[:, 1:7], rows[:, 7], rows[:, 8],
                           rows[:, 9], rows[:, 10:16], rows[:, 16:22],
                           sim_seconds=plant.time, wall_seconds=wall,
-                          diverged=plant.diverged, extra=extra, figures=figures)
+                          diverged=plant.diverged, extra=extra, figures=figures,
+                          end_stop=plant.end_stop)
 
 
 def _start(plant: Plant, model: RobotModel, scenario: str) -> None:

@@ -14,7 +14,11 @@ lower platform (what the translation lock would exert).
   :data:`MAX_FORCE`) force is refused with a
   :class:`~hybrid_robot_dynamics.errors.StateError` and the plant keeps its state; a
   divergence (non-finite state, loop-closure residual above ``sim.max_residual_m``) stops
-  the stepping and sets :attr:`Plant.diverged` to the reason.
+  the stepping and sets :attr:`Plant.diverged` to the reason. A stroke that reaches an end of
+  its cylinder (-l1 or l2 - l1) stops there, as on a real cylinder; the plant goes on, and
+  reports it: :attr:`Plant.end_stop` (the first since the reset, naming the leg, the end,
+  the stroke and the time), :meth:`Plant.end_stops` (the legs at a stop now),
+  :attr:`Plant.end_stop_hits`.
 * :func:`plant_inverse_dynamics` -- MuJoCo's own inverse dynamics of the plant along a
   platform trajectory: its mass matrix, bias forces and loop-constraint Jacobian ``efc_J``
   solved for the six actuator forces (and, without the translation lock, the yaw moment the
@@ -38,6 +42,10 @@ from ..model import LEG_NAMES, RobotModel
 from .builder import PlantLayout, SimSettings, build, sim_settings
 
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+_LIMIT_JOINT = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+RESET_STROKE_TOLERANCE_M = 1e-6
+"""A reset pose may put a stroke this far beyond an end of its cylinder (round-off, or a
+robot resting on its stop), not further."""
 CHECK_EVERY = 10
 """The state's finiteness and the loop-closure residual (against ``sim.max_residual_m``) are
 checked every this many steps."""
@@ -124,7 +132,16 @@ class Plant:
             mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_JOINT, f'{leg}_k')
             for leg in LEG_NAMES])
         self._lock_torque = 0.0
+        self._closure_rows = lay.closure_rows
+        self._leg_of_joint = {int(j): leg for j, leg in zip(lay.slide_joints, LEG_NAMES)}
         self.diverged: str | None = None
+        self.end_stop: str | None = None
+        """The first end stop reached since the reset: leg, end, stroke and time (None: none).
+        Reaching a stop is a fault of the motion, not of the simulation, which goes on."""
+        self.end_stop_hits = 0
+        """Steps since the reset that began with a leg at a stop after one that did not."""
+        self.at_end_stop = False
+        """A leg was at an end stop at the start of the last step."""
         self.steps = 0
         self.reset((0.0, 0.0, model.h), (0.0, 0.0, 0.0, 1.0))
 
@@ -157,8 +174,9 @@ class Plant:
 
         Joint angles come from the library's kinematics (leg axes, the U joints' frames);
         the legs' joint rates solve the loop constraints' velocity equations. Clears a
-        divergence, the applied forces and the time. Raises :class:`StateError` for a
-        malformed state (nothing changes then).
+        divergence, the end stops reached, the applied forces and the time. Raises
+        :class:`StateError` for a malformed state, or a pose that puts a stroke outside its
+        cylinder (nothing changes then).
         """
         G = _as_vector('position', position, 3)
         q = _as_vector('quaternion', quaternion, 4)
@@ -170,6 +188,15 @@ class Plant:
         q = q / norm
         m, d = self.mj_model, self.mj_data
         qpos = self._pose_qpos(G, q)
+        lo, hi = self.layout.stroke_range
+        lam = qpos[self._slide_q]
+        tol = RESET_STROKE_TOLERANCE_M
+        out = np.nonzero(~((lam >= lo - tol) & (lam <= hi + tol)))[0]
+        if out.size:
+            i = int(out[0])
+            raise StateError('position', list(position),
+                             f'puts the stroke of leg {LEG_NAMES[i]} at {lam[i]:.6g} m, outside '
+                             f'its cylinder [{lo:.6g}, {hi:.6g}] m', leg=LEG_NAMES[i])
         mujoco.mj_resetData(m, d)
         d.qpos[:] = qpos
         d.time = float(time)
@@ -178,6 +205,9 @@ class Plant:
         d.ctrl[:] = 0.0
         d.xfrc_applied[:] = 0.0
         self.diverged = None
+        self.end_stop = None
+        self.end_stop_hits = 0
+        self.at_end_stop = False
         self.steps = 0
         mujoco.mj_forward(m, d)
 
@@ -316,6 +346,13 @@ class Plant:
             self._lock_torque = float(tau)
         mujoco.mj_step(self.mj_model, d)
         self.steps += 1
+        # rows beyond the closures' are end stops (limits add a row only when reached); the
+        # rows are those of the state the step began from, so a stop reached at the end of a
+        # step shows at the next
+        if d.nefc != self._closure_rows:
+            self._note_end_stop()
+        elif self.at_end_stop:
+            self.at_end_stop = False
         # every CHECK_EVERY steps: a non-finite state stays non-finite, so nothing is missed;
         # the residual is that of the positions MuJoCo computed at the start of the step
         if self.steps % CHECK_EVERY == 0:
@@ -326,6 +363,37 @@ class Plant:
                 return False
             return self._check_residual()
         return True
+
+    def _note_end_stop(self) -> None:
+        if not self.at_end_stop:
+            self.at_end_stop = True
+            self.end_stop_hits += 1
+        if self.end_stop is None:
+            stops = self.end_stops()
+            if stops:
+                lo, hi = self.layout.stroke_range
+                t = self.mj_data.time - self.dt
+                self.end_stop = '; '.join(
+                    f'leg {leg} at the {end} end of its cylinder (stroke {lam:.6g} m, range '
+                    f'[{lo:.6g}, {hi:.6g}] m)' for leg, end, lam in stops) + f' at t = {t:.6g} s'
+
+    def end_stops(self) -> list[tuple[str, str, float]]:
+        """The legs at an end stop at the start of the last step: (leg, ``'lower'`` or
+        ``'upper'``, stroke lambda m now), legs in order A..F; empty when none."""
+        d = self.mj_data
+        n = d.nefc
+        if n == self._closure_rows:
+            return []
+        kinds = d.efc_type[self._closure_rows:n]
+        ids = d.efc_id[self._closure_rows:n]
+        legs = sorted({self._leg_of_joint[int(j)] for k, j in zip(kinds, ids)
+                       if int(k) == _LIMIT_JOINT and int(j) in self._leg_of_joint})
+        lo, hi = self.layout.stroke_range
+        out = []
+        for leg in legs:
+            lam = float(d.qpos[self._slide_q[LEG_NAMES.index(leg)]])
+            out.append((leg, 'lower' if lam < 0.5 * (lo + hi) else 'upper', lam))
+        return out
 
     def _check_residual(self) -> bool:
         d = self.mj_data
