@@ -1,8 +1,8 @@
 """The cylinders' ends: a stroke stops at [-l1, l2 - l1] (the piston's inner end at the
 cylinder's base, or at its open end), as a real cylinder's end stops do, and reaching one is
 reported, naming the leg, the end and the stroke: ``Plant.end_stop`` and the loop summary's
-``end_stop``. Before, the plant had no ends: with zero force a piston reached 38 m and the
-lower platform fell to z = -37 m in 3 s, while the run reported nothing.
+``end_stop``. Before, the plant had no ends: with zero force a piston reached 42 m and the
+lower platform fell to z = -43 m in 3 s, while the run reported nothing.
 
 Identities: with the stops out of reach, a run is the same to the last bit as with the
 stops removed from the compiled model; the fallen robot comes to rest on the stops (the

@@ -56,6 +56,11 @@ End stops: a stroke stops at an end of its cylinder (-l1 or l2 - l1), as on the 
 ERROR, naming each such leg, the end and the stroke; after it has left, WARN with the first
 stop reached, until a parameter change rebuilds the plant.
 
+Bounded work: a control period is at most ``builder.MAX_STEPS_PER_CONTROL`` (100) physics
+steps, refused beyond at start and on a parameter set, so that no callback steps more than four
+periods of them (a real-time tick catching up) and parameter requests, diagnostics and SIGINT
+are served promptly.
+
 Parameters: a change is validated whole by building the new plant from the whole new
 parameter set; it is refused with the reason naming the parameter and value, or swapped in
 whole -- the new plant starts at the current platform pose, at rest, held until the next
