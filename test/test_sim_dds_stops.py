@@ -29,6 +29,12 @@ def _robot_status(arr: DiagnosticArray):
     return None
 
 
+def _at(message: str, end: str) -> bool:
+    """Every lower leg named at the ``end`` ('lower' or 'upper') of its cylinder (they need
+    not arrive at the same instant)."""
+    return all(f'leg {leg} at the {end} end' in message for leg in 'ABC')
+
+
 def _wait_status(side, start, predicate, what):
     def ok(arr):
         st = _robot_status(arr)
@@ -49,22 +55,33 @@ def test_end_stops_are_reported_in_the_diagnostics():
             rh.wait_until(lambda: pub.get_subscription_count() >= 1, WAIT_S, 'the match')
             d0 = side.count('/diagnostics')
             pub.publish(Float64MultiArray(data=[0.0] * 6))  # nothing holds the robot up
-            st, kv = _wait_status(side, d0, lambda st, kv: st.level == DiagnosticStatus.ERROR,
-                                  'an ERROR once the robot has fallen onto its stops')
-            assert 'end stop' in st.message and 'lower end' in st.message, st.message
-            for leg in 'ABC':
-                assert f'leg {leg}' in st.message, st.message
+            st, kv = _wait_status(side, d0, lambda st, kv: st.level == DiagnosticStatus.ERROR
+                                  and _at(st.message, 'lower'),
+                                  'an ERROR once the robot has fallen onto its lower stops')
+            assert st.message.startswith('end stop: '), st.message
             assert 'stroke' in st.message and f'{LO:.6g}' in st.message, st.message
             assert kv['state'] == 'running' and kv['divergence'] == '', kv
-            assert int(kv['end stop hits']) >= 1 and 'leg A' in kv['first end stop'], kv
+            assert int(kv['end stop hits']) >= 1, kv
+            assert any(f'leg {leg}' in kv['first end stop'] for leg in 'ABC'), kv
             assert 'leg A' in kv['end stops now'], kv
             # pushed up, the lower legs go to their upper stops
             d1 = side.count('/diagnostics')
             pub.publish(Float64MultiArray(data=[600.0] * 3 + STATIC[3:]))
             st, kv = _wait_status(side, d1, lambda st, kv: st.level == DiagnosticStatus.ERROR
-                                  and 'upper end' in st.message,
-                                  'an ERROR at the upper stops')
-            assert 'leg A' in st.message and f'{HI:.6g}' in st.message, st.message
+                                  and _at(st.message, 'upper'),
+                                  'an ERROR with the lower legs at their upper stops')
+            assert f'{HI:.6g}' in st.message, st.message
+            # on the way up, off the stops: WARN, naming the first stop reached
+            way_up = []
+            for arr in side.messages('/diagnostics', d1):
+                robot = _robot_status(arr)
+                if robot is None:
+                    continue
+                if robot.level == DiagnosticStatus.ERROR and _at(robot.message, 'upper'):
+                    break
+                way_up.append(robot)
+            assert any(r.level == DiagnosticStatus.WARN and 'an end stop was reached: leg'
+                       in r.message for r in way_up), [r.message for r in way_up]
             assert sim.alive()
         finally:
             side.node.destroy_publisher(pub)
