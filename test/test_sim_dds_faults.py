@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -136,11 +137,18 @@ def test_bad_commands_refused_last_good_held_and_divergence_reported(side):
                            'an ERROR after the divergence')
         assert kv['state'] == 'diverged' and kv['divergence'], kv
         assert 'diverged' in st.message
-        n = side.count('joint_states')
-        # nothing more is published from the diverged plant; the node answers on
+        # nothing more is published from the diverged plant; the node answers on. A state
+        # published just before the divergence may be delivered after the ERROR (two topics,
+        # no order between them; this side's executor takes /diagnostics first): count from
+        # the next diagnostics on, a settle later
         d1 = side.count('/diagnostics')
         wait_diag(side, 'simulated robot', lambda st, kv: kv['state'] == 'diverged', d1,
                   'diagnostics after the divergence', timeout=3.0)
+        time.sleep(0.2)
+        n = side.count('joint_states')
+        d2 = side.count('/diagnostics')
+        wait_diag(side, 'simulated robot', lambda st, kv: kv['state'] == 'diverged', d2,
+                  'diagnostics later', timeout=3.0)
         assert side.count('joint_states') == n
         assert sim.alive()
     finally:
