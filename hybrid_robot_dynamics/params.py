@@ -205,8 +205,8 @@ table; ``base_frame`` is the node's)."""
 SIM_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('sim.timestep', DOUBLE, 1e-4, 's',
               'physics time step of the simulated robot (MuJoCo); 1e-4 s with RK4 keeps the '
-              'open-loop robot within 1e-4 m of the library\'s motion over 3 s', low=0.0,
-              high=0.01, low_open=True),
+              'open-loop robot within 1e-4 m of the library\'s motion over 3 s; at most 100 '
+              'steps per sim.control_period_s', low=0.0, high=0.01, low_open=True),
     ParamSpec('sim.integrator', STRING, 'RK4', '',
               'MuJoCo integrator: "RK4" (4th-order Runge-Kutta, what the open-loop accuracy '
               'needs), "implicitfast", "implicit" or "Euler" (semi-implicit)',
@@ -230,6 +230,13 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
               'upper platform\'s Jp, the paper\'s two platforms being alike); it matters '
               'only with sim.translation_lock false, when the platform can yaw', low=0.0,
               length=3),
+    ParamSpec('sim.constraint_time_constant_s', DOUBLE, 1e-4, 's',
+              'time constant of the loop closures\' stabilisation (MuJoCo solref, critically '
+              'damped): how fast a closure error is pulled back. Smaller is stiffer: 1e-4 '
+              'keeps the open loop without the translation lock within 1e-4 m over 3 s, 1e-3 '
+              'lets it drift up to 3e-3 m. At least sim.timestep with RK4, 2 sim.timestep '
+              'with the other integrators (below that they go unstable)', low=0.0,
+              high=0.02, low_open=True),
     ParamSpec('sim.max_residual_m', DOUBLE, 1e-3, 'm',
               'loop-closure residual above which the simulation counts as diverged and stops '
               'stepping', low=0.0, low_open=True),
@@ -238,8 +245,8 @@ SIM_PARAMETERS: tuple[ParamSpec, ...] = (
               'received (deterministic, as fast as the machine allows)'),
     ParamSpec('sim.control_period_s', DOUBLE, 1e-3, 's',
               'control period: how long one command is held (lockstep advances this much '
-              'per command); a whole number of sim.timestep', low=0.0, high=1.0,
-              low_open=True),
+              'per command); a whole number of sim.timestep (at most 100 of them) and of '
+              'nanoseconds', low=1e-4, high=1.0),
 )
 """The simulated robot's own settings (``hybrid_robot_dynamics.sim``); the robot itself comes
 from :data:`MODEL_PARAMETERS`."""

@@ -35,8 +35,11 @@ Timing:
   the wall clock in whole control periods (at most :data:`MAX_CATCHUP_PERIODS` per tick; a
   larger backlog is dropped and shows as a real-time factor below 1), then publishes the
   newest state once. Stamps: the wall-clock (ROS) time of the state.
-* ``sim.lockstep: true``: each valid command advances exactly one control period: ``/clock``
-  is published first (the other processes compute the next instant's reference while the
+* ``sim.lockstep: true``: each valid command advances exactly one control period. ``/clock``
+  is the sum of the control periods stepped, in integer nanoseconds (a control period is a
+  whole number of them), so it only moves forward, by exactly what was simulated; a change of
+  ``sim.control_period_s`` changes the next increments, never the time already passed. It is
+  published first (the other processes compute the next instant's reference while the
   plant steps), then the state. The rest of the loop runs on
   ``use_sim_time``, so it is deterministic and as fast as the machine allows. Before the first
   command the clock ticks one control period every :data:`LOCKSTEP_IDLE_S` of wall time with
@@ -47,6 +50,16 @@ Timing:
 If the simulation diverges (non-finite state, loop-closure residual above
 ``sim.max_residual_m``) it stops stepping and publishing states, reports ERROR with the
 reason, and stays up; a parameter change rebuilds the plant.
+
+End stops: a stroke stops at an end of its cylinder (-l1 or l2 - l1), as on the real robot
+(:mod:`..sim.plant`), and the simulation goes on. While a leg is at a stop the diagnostics say
+ERROR, naming each such leg, the end and the stroke; after it has left, WARN with the first
+stop reached, until a parameter change rebuilds the plant.
+
+Bounded work: a control period is at most ``builder.MAX_STEPS_PER_CONTROL`` (100) physics
+steps, refused beyond at start and on a parameter set, so that no callback steps more than four
+periods of them (a real-time tick catching up) and parameter requests, diagnostics and SIGINT
+are served promptly.
 
 Parameters: a change is validated whole by building the new plant from the whole new
 parameter set; it is refused with the reason naming the parameter and value, or swapped in
@@ -199,8 +212,12 @@ class SimNode(Node):
         self._last_command_mono: float | None = None
         self._running = False  # integrating (after the first valid command)
         self._diverged: str | None = None
+        self._stops: list = []  # (leg, end, stroke) of the legs at an end stop, last step
         self._residual = math.nan
-        self._ticks = 0  # lockstep: clock = ticks * period
+        # lockstep: the simulation time in integer ns, the sum of the control periods
+        # stepped (or ticked, held, before the first command); a change of the period only
+        # changes the next increment
+        self._clock_ns = 0
         self._pending_step = False  # lockstep: a command waits for its lock torque
         self._pending_mono = 0.0
         self._lock_late = 0
@@ -260,7 +277,7 @@ class SimNode(Node):
     def _configure(self, values: dict) -> None:
         self._lockstep = bool(values['sim.lockstep'])
         self._period = float(values['sim.control_period_s'])
-        self._period_ns = round(self._period * 1e9)
+        self._period_ns = round(self._period * 1e9)  # exact: sim_settings checked it
         self._use_lock_torque = (bool(values['sim.apply_lock_torque'])
                                  and not bool(values['sim.translation_lock']))
 
@@ -356,6 +373,8 @@ class SimNode(Node):
             t_before = plant.time
             plant.advance(f, lock_torque=tau)
             self._applied = f
+            if plant.at_end_stop or self._stops:
+                self._update_stops()
             if plant.diverged is not None:
                 self._diverge(plant.diverged)
                 return False
@@ -364,6 +383,21 @@ class SimNode(Node):
                               f'acceleration) after t = {t_before:.6g} s and reset it')
                 return False
         return True
+
+    def _update_stops(self) -> None:
+        stops = self._plant.end_stops() if self._plant.at_end_stop else []
+        changed = [s[:2] for s in stops] != [s[:2] for s in self._stops]
+        self._stops = stops
+        if changed:
+            if stops:
+                self.get_logger().error(f'end stop: {self._stops_text()}',
+                                        throttle_duration_sec=LOG_THROTTLE_S)
+            self._mark_diagnostics()
+
+    def _stops_text(self) -> str:
+        lo, hi = self._plant.layout.stroke_range
+        return '; '.join(f'leg {leg} at the {end} end of its cylinder (stroke {lam:.6g} m, '
+                         f'range [{lo:.6g}, {hi:.6g}] m)' for leg, end, lam in self._stops)
 
     def _diverge(self, reason: str) -> None:
         self._diverged = reason
@@ -374,7 +408,7 @@ class SimNode(Node):
     def _try_lockstep_step(self) -> None:
         if not self._pending_step or self._diverged is not None:
             return
-        now_ns = self._ticks * self._period_ns
+        now_ns = self._clock_ns
         if self._use_lock_torque and self._lock_stamp_ns != now_ns:
             if time.monotonic() - self._pending_mono < COMMAND_TIMEOUT_S:
                 return  # the watchdog retries; the lock torque of this instant is on its way
@@ -382,18 +416,18 @@ class SimNode(Node):
         self._pending_step = False
         # the clock first: the next instant's setpoint and reference (which do not depend on
         # the state) are computed by the other processes while the plant steps to it
-        self._ticks += 1
+        self._clock_ns += self._period_ns
         self._publish_clock()
         if self._advance(1):
-            self._publish_state(self._ticks * self._period_ns)
+            self._publish_state(self._clock_ns)
 
     @runtime.guarded
     def _on_idle_tick(self) -> None:
         """Lockstep before the first command: advance the clock, the plant held."""
         if self._running:
             return
-        self._ticks += 1
-        self._publish_state(self._ticks * self._period_ns)  # first: the state of the instant
+        self._clock_ns += self._period_ns
+        self._publish_state(self._clock_ns)  # first: the state of the instant
         self._publish_clock()
 
     @runtime.guarded
@@ -429,7 +463,7 @@ class SimNode(Node):
     # -- outputs ------------------------------------------------------------------------------
 
     def _now_ns(self) -> int:
-        return self._ticks * self._period_ns if self._lockstep \
+        return self._clock_ns if self._lockstep \
             else self.get_clock().now().nanoseconds
 
     def _publish_state(self, ns: int) -> None:
@@ -465,7 +499,7 @@ class SimNode(Node):
             self._pub_markers.publish(self._markers(stamp, G, q, yaw))
 
     def _publish_clock(self) -> None:
-        self._clock_msg.clock = _stamp(self._ticks * self._period_ns)
+        self._clock_msg.clock = _stamp(self._clock_ns)
         self._pub_clock.publish(self._clock_msg)
 
     def _markers(self, stamp, G, q, yaw) -> MarkerArray:
@@ -539,6 +573,8 @@ class SimNode(Node):
     def _level(self) -> tuple[int, str]:
         if self._diverged is not None:
             return ERROR, f'simulation diverged, stopped: {self._diverged}'
+        if self._stops:
+            return ERROR, f'end stop: {self._stops_text()}'
         if self._last_refused:
             e = self._last_error
             return WARN, (f'command refused, holding the last good command: {e.field}: ' \
@@ -550,6 +586,8 @@ class SimNode(Node):
             return WARN, (f'stale input: no valid command for {age:.3g} s, holding the last '
                           'command' + (' (lockstep: time stands still)' if self._lockstep
                                        else ''))
+        if self._plant.end_stop is not None:
+            return WARN, f'an end stop was reached: {self._plant.end_stop}'
         if not self._lockstep and math.isfinite(self._rtf) and self._rtf < 0.9:
             return WARN, f'slower than real time (real-time factor {self._rtf:.3g})'
         return OK, f'running ({"lockstep" if self._lockstep else "real time"})'
@@ -579,6 +617,7 @@ class SimNode(Node):
             ('state', 'diverged' if self._diverged is not None else
              'running' if self._running else 'waiting for the first command'),
             ('sim time (s)', f'{self._plant.time:.9g}'),
+            ('clock (ns)', str(self._clock_ns) if self._lockstep else ''),
             ('real-time factor', f'{self._rtf:.6g}'),
             ('constraint residual (m)', f'{self._residual:.6g}'),
             ('commands received', str(self._received)),
@@ -598,8 +637,13 @@ class SimNode(Node):
             ('real-time ticks', str(self._tick_count)),
             ('longest tick gap (s)', f'{self._max_tick_gap:.6g}'),
             ('divergence', self._diverged or ''),
+            ('end stops now', self._stops_text() if self._stops else ''),
+            ('end stop hits', str(self._plant.end_stop_hits)),
+            ('first end stop', self._plant.end_stop or ''),
             ('sim.timestep', f'{self._values["sim.timestep"]:g}'),
             ('sim.integrator', self._values['sim.integrator']),
+            ('sim.constraint_time_constant_s',
+             f'{self._values["sim.constraint_time_constant_s"]:g}'),
             ('sim.control_period_s', f'{self._period:g}'),
             ('sim.translation_lock', str(self._values['sim.translation_lock']).lower()),
             ('sim.payload_mass', f'{self._values["sim.payload_mass"]:g}'),
@@ -652,6 +696,7 @@ class SimNode(Node):
         self._configure(values)
         self._update_lock_subscription()
         self._diverged = None
+        self._stops = []
         self._running = False  # held at the new plant's pose until the next command
         self._pending_step = False
         self._applied = np.zeros(6)

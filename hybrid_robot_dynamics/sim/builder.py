@@ -12,7 +12,11 @@ where every joint coordinate is 0; frames and signs are the library's, see
   J2 in the cylinder frame [u, n, u x n]; a *piston* body on a slide joint along u, whose
   coordinate is the actuator displacement lambda (0 at home, > 0 longer), J3 in the piston
   frame [n, u x n, u]. Its origin is S4. A motor with gear 1 drives each slide: a positive
-  force pushes the leg longer, as the library's f does. With ``inertia.reference: joint`` the
+  force pushes the leg longer, as the library's f does. The slide has the cylinder's end
+  stops: a joint limit at [-l1, l2 - l1] (the piston's inner end at the cylinder's base, or
+  at its open end), as stiff as the closures (``sim.constraint_time_constant_s``,
+  :data:`EQ_SOLIMP`). Out of reach, a limit adds no constraint row: a motion inside the
+  stroke is integrated exactly as without it. With ``inertia.reference: joint`` the
   given tensors (about S1 and S3) are moved to the mass centres first.
 * **The platforms.** The lower platform (centre G) has three slide joints with
   ``sim.translation_lock`` (it only translates, the paper's ideal guide) or a free joint
@@ -27,9 +31,13 @@ where every joint coordinate is 0; frames and signs are the library's, see
   in a link body of :data:`LINK_MASS` kg of the platform's mass, welded to the platform. A
   weld's softness scales with the bodies' inverse weights, so the link must not be light;
   the platform's own mass and inertia are reduced to keep the totals.
-* Equalities are made stiff (:data:`EQ_SOLREF`, :data:`EQ_SOLIMP`), contacts (and constraint
-    islands) are disabled, the Jacobian is dense, the Newton solver runs to 1e-14, and the
-  integrator and step come from ``sim.integrator`` and ``sim.timestep``.
+* Equalities are made stiff: solref (``sim.constraint_time_constant_s``, critical damping),
+  :data:`EQ_SOLIMP`; MuJoCo's ``refsafe`` (which would raise any time constant below two
+  steps to two steps) is off, so the constant given is the one used, and
+  :func:`sim_settings` refuses one an integrator does not survive
+  (:data:`MIN_TIME_CONSTANT_STEPS`). Contacts (and constraint islands) are disabled, the
+  Jacobian is dense, the Newton solver runs to 1e-14, and the integrator and step come from
+  ``sim.integrator`` and ``sim.timestep``.
 """
 
 from __future__ import annotations
@@ -46,8 +54,14 @@ from ..errors import ParameterError
 from ..kinematics import joint_positions
 from ..model import LEG_NAMES, RobotModel
 
-EQ_SOLREF = (0.001, 1.0)
-"""solref of every loop-closure equality: time constant 1 ms, critical damping."""
+EQ_DAMPING_RATIO = 1.0
+"""Damping ratio of every loop-closure equality's solref (critical); its time constant is
+``sim.constraint_time_constant_s``."""
+MIN_TIME_CONSTANT_STEPS = {'RK4': 1.0, 'implicitfast': 2.0, 'implicit': 2.0, 'Euler': 2.0}
+"""Smallest ``sim.constraint_time_constant_s`` per ``sim.timestep`` for each integrator.
+Measured on the closed loop of ``general``: RK4 holds the closures at 0.5 steps; Euler,
+implicit and implicitfast diverge within 30 steps at 0.5 and 1 step and hold at 2 (MuJoCo's
+own ``refsafe`` rule)."""
 EQ_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 """solimp of every loop-closure equality: impedance 0.9999 at any violation."""
 LINK_MASS = 1.0
@@ -57,6 +71,14 @@ LINK_INERTIA = np.diag([0.02, 0.02, 0.04])
 """Central inertia (kg m^2, platform frame) of each such link, taken from the platform's: a
 disc in the platform's plane, so that a flat platform (J_zz = J_xx + J_yy) stays flat. A
 weld's softness grows with the inverse inertia too, so it must not be small."""
+
+MAX_STEPS_PER_CONTROL = 100
+"""Most physics steps one control period may take (``sim.control_period_s / sim.timestep``).
+One command of the simulated robot (a lockstep callback, a quarter of a real-time tick's
+catch-up) costs this many MuJoCo steps: at the 50-80 us an RK4 step takes on a loaded 2-core
+machine, at most about 8 ms, so parameter requests, diagnostics and SIGINT are served within
+a few control periods of a 1 kHz loop. It allows a step ten times finer than the default at
+1 kHz, and the table's longest period (1 s) at its longest step (0.01 s)."""
 
 _INTEGRATORS = {
     'RK4': mujoco.mjtIntegrator.mjINT_RK4,
@@ -76,6 +98,7 @@ class SimSettings:
 
     timestep: float
     integrator: str
+    constraint_time_constant_s: float
     translation_lock: bool
     apply_lock_torque: bool
     payload_mass: float
@@ -99,9 +122,29 @@ def sim_settings(overrides: Mapping[str, Any] | None = None) -> SimSettings:
     dt = v['sim.timestep']
     period = v['sim.control_period_s']
     n = round(period / dt)
+    if n > MAX_STEPS_PER_CONTROL:
+        raise ParameterError(
+            'sim.timestep', dt,
+            f'sim.control_period_s {period:g} s / sim.timestep {dt:g} s = {n} physics steps '
+            f'per control period, allowed at most {MAX_STEPS_PER_CONTROL} (the work one '
+            f'command costs): make sim.timestep at least {period / MAX_STEPS_PER_CONTROL:g} '
+            's or sim.control_period_s shorter')
     if n < 1 or abs(n * dt - period) > 1e-9 * period:
         raise ParameterError('sim.control_period_s', period,
                              f'must be a whole number of sim.timestep ({dt:g} s)')
+    tc = v['sim.constraint_time_constant_s']
+    integrator = v['sim.integrator']
+    ratio = MIN_TIME_CONSTANT_STEPS[integrator]
+    if tc < ratio * dt * (1.0 - 1e-12):
+        raise ParameterError('sim.constraint_time_constant_s', tc,
+                             f'below {ratio:g} x sim.timestep ({ratio * dt:g} s at sim.timestep '
+                             f'{dt:g} s): the {integrator} integrator does not hold the loop '
+                             'closures that stiff; raise it, or make sim.timestep smaller')
+    ns = period * 1e9
+    if abs(ns - round(ns)) > 1e-3:
+        raise ParameterError('sim.control_period_s', period,
+                             'must be a whole number of nanoseconds (the unit of /clock and '
+                             'of every stamp)')
     for name in ('sim.payload_inertia', 'sim.lower_platform_inertia'):
         d = v[name]
         for i in range(3):
@@ -109,7 +152,7 @@ def sim_settings(overrides: Mapping[str, Any] | None = None) -> SimSettings:
                 raise ParameterError(name, d, f'violates the triangle inequality: element '
                                      f'{i} ({d[i]:g}) exceeds the sum of the other two')
     return SimSettings(
-        timestep=dt, integrator=v['sim.integrator'],
+        timestep=dt, integrator=integrator, constraint_time_constant_s=tc,
         translation_lock=v['sim.translation_lock'],
         apply_lock_torque=v['sim.apply_lock_torque'], payload_mass=v['sim.payload_mass'],
         payload_inertia=tuple(v['sim.payload_inertia']),
@@ -130,9 +173,12 @@ class PlantLayout:
     ``slide_dof`` (6,); ``link_qpos``/``link_dof`` (3, 2) the lower legs' platform-side
     hinges (n, then the platform's vertical), or None with the lock. ``site_pairs`` (6, 2):
     the leg's and the platform's S4 site of each loop; ``welded`` (6,) bool: that loop is a
-    weld (orientation closed too). ``home_cylinder`` (6, 3, 3): cylinder frames [u, n, w] at
-    home (base frame); ``first_axes`` (6, 3); ``link_home`` (6, 3, 3): the piston frame at
-    home (the link's frame relative to the piston is its transpose).
+    weld (orientation closed too); ``closure_rows``: the constraint rows of the closures
+    (3 a connect, 6 a weld), so that any more rows are end stops. ``slide_joints`` (6,) the
+    slides' joint ids; ``stroke_range`` (min, max) m their end stops. ``home_cylinder``
+    (6, 3, 3): cylinder frames [u, n, w] at home (base frame); ``first_axes`` (6, 3);
+    ``link_home`` (6, 3, 3): the piston frame at home (the link's frame relative to the
+    piston is its transpose).
     """
 
     translation_lock: bool
@@ -154,6 +200,9 @@ class PlantLayout:
     first_axes: np.ndarray
     piston_home: np.ndarray
     actuators: np.ndarray
+    slide_joints: np.ndarray
+    stroke_range: tuple[float, float]
+    closure_rows: int
 
 
 def central_inertia(tensor: np.ndarray, mass: float, c: np.ndarray) -> np.ndarray:
@@ -229,9 +278,11 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
     opt.gravity = np.array(model.gravity, dtype=float)
     # no contacts; no constraint islands (one island of 18-27 rows: discovering it only
     # costs time)
-    # never an automatic reset to the home pose on a bad state: the plant reports divergence
+    # never an automatic reset to the home pose on a bad state: the plant reports divergence;
+    # no refsafe: the closures' time constant is the one given (sim_settings bounds it)
     opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) \
-        | int(mujoco.mjtDisableBit.mjDSBL_ISLAND) | int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        | int(mujoco.mjtDisableBit.mjDSBL_ISLAND) | int(mujoco.mjtDisableBit.mjDSBL_AUTORESET) \
+        | int(mujoco.mjtDisableBit.mjDSBL_REFSAFE)
     opt.jacobian = int(mujoco.mjtJacobian.mjJAC_DENSE)
     opt.solver = int(mujoco.mjtSolver.mjSOL_NEWTON)
     opt.iterations = 50
@@ -319,8 +370,15 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
         _set_inertial(cyl, cyl_mass, cyl_com, cyl_J)
         pis = cyl.add_body(name=f'piston_{leg}', pos=[model.L0, 0.0, 0.0],
                            quat=_quat(_PISTON_IN_CYLINDER))
-        pis.add_joint(name=f'{leg}_slide', type=mujoco.mjtJoint.mjJNT_SLIDE,
-                      axis=[0.0, 0.0, 1.0])
+        slide = pis.add_joint(name=f'{leg}_slide', type=mujoco.mjtJoint.mjJNT_SLIDE,
+                              axis=[0.0, 0.0, 1.0])
+        # the cylinder's end stops (lambda = -l1: the piston's inner end at S1; l2 - l1: at
+        # the cylinder's open end)
+        slide.limited = int(mujoco.mjtLimited.mjLIMITED_TRUE)
+        slide.range = np.array([model.stroke_min, model.stroke_max])
+        slide.margin = 0.0
+        slide.solref_limit = np.array([sim.constraint_time_constant_s, EQ_DAMPING_RATIO])
+        slide.solimp_limit = np.array(EQ_SOLIMP)
         _set_inertial(pis, m3, [0.0, 0.0, -model.l3 / 2], J3c)
         plat_site = plat_body.add_site(name=f'{leg}_S4_platform', pos=plat_pos)
         if i < 3 and not lock:
@@ -339,7 +397,7 @@ def build(model: RobotModel, sim: SimSettings | Mapping[str, Any] | None = None
         eq = spec.add_equality(name=f'loop_{leg}', type=eq_type,
                                objtype=mujoco.mjtObj.mjOBJ_SITE,
                                name1=f'{leg}_S4_leg', name2=f'{leg}_S4_platform')
-        eq.solref = np.array(EQ_SOLREF)
+        eq.solref = np.array([sim.constraint_time_constant_s, EQ_DAMPING_RATIO])
         eq.solimp = np.array(EQ_SOLIMP)
         # site-based: the two sites' frames coincide when closed; torquescale stays 1
         act = spec.add_actuator(name=f'actuator_{leg}', target=f'{leg}_slide',
@@ -395,7 +453,10 @@ def _layout(mj: mujoco.MjModel, model: RobotModel, lock: bool, R0: np.ndarray) -
         home_cylinder=R0, first_axes=np.array(model.first_axes),
         piston_home=np.einsum('kij,jl->kil', R0, _PISTON_IN_CYLINDER),
         actuators=np.array([mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_ACTUATOR,
-                                              f'actuator_{leg}') for leg in LEG_NAMES]))
+                                              f'actuator_{leg}') for leg in LEG_NAMES]),
+        slide_joints=np.array([jid(f'{leg}_slide') for leg in LEG_NAMES]),
+        stroke_range=(float(model.stroke_min), float(model.stroke_max)),
+        closure_rows=sum(6 if not lock and i < 3 else 3 for i in range(6)))
 
 
 def integrator_names() -> tuple[str, ...]:
