@@ -139,6 +139,7 @@ def test_a_huge_data_line_is_refused_by_its_length(tmp_path):
 
 def test_a_run_of_too_many_physics_steps_is_refused_before_any_work(tmp_path):
     proc = closed_loop('--rate', '1e6', '--plant-param', 'sim.timestep:=1.0e-6',
+                       '--plant-param', 'sim.control_period_s:=1.0e-4',
                        '--duration', '600', cwd=tmp_path, timeout=60)
     one_line_error(proc, '600000000 physics steps', '6000000', 'sim.timestep')
 
@@ -204,14 +205,16 @@ def test_a_divergence_fails_with_status_3_and_keeps_its_figures(tmp_path):
     assert float(rows[-1].split(',')[0]) == pytest.approx(s['sim_seconds'], abs=1e-12)
 
 
-def test_an_unstable_loop_diverges_with_status_3(tmp_path):
-    """PD held over 0.5 s periods (2 Hz) is unstable: the residual grows past
-    sim.max_residual_m at 2.5 s. Any divergence the plant reports (a non-finite state, the
-    residual, a stroke out of its cylinder) fails the run the same way."""
+def test_an_unstable_loop_that_reaches_an_end_stop_fails_with_status_3(tmp_path):
+    """PD held over 0.5 s periods (2 Hz) is unstable: leg A swings out to the upper end of
+    its cylinder at 0.92 s (without end stops the residual grew past sim.max_residual_m at
+    2.5 s). The simulation goes on against the stop, but the run failed: status 3, the leg
+    and the end named, the JSON's end_stop set and diverged not."""
     proc = closed_loop('--rate', '2', '--duration', '3', cwd=tmp_path)
-    one_line_error(proc, 'diverged', 'at t = 2.5', status=3)
+    one_line_error(proc, 'end stop', 'leg A at the upper end', status=3)
     s = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert s['diverged'] and 2.5 <= s['sim_seconds'] < 2.51, s
+    assert s['end_stop'] and 'leg A' in s['end_stop'] and not s['diverged'], s
+    assert abs(s['sim_seconds'] - 3.0) < 1e-9, s  # the whole run, not cut at the stop
 
 
 def test_a_state_gone_non_finite_has_no_figures(tmp_path):

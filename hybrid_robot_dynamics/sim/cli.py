@@ -11,8 +11,9 @@ named twice, not a symlink, in an existing directory, a plot format matplotlib w
 temporaries are created at once), then the inputs and settings, then the run's size
 (:func:`.loop.plan_run`: a whole number of periods, at most ``MAX_PERIODS`` periods and
 ``MAX_STEPS`` physics steps). Exit status: 0, 2 for anything refused (one line on stderr),
-3 when the simulation diverged (the table, the JSON line and the outputs cover the run up to
-the divergence; stderr says why in one line), 130 on SIGINT.
+3 when the simulation diverged or the robot reached a cylinder's end stop (the table, the
+JSON line and the outputs cover the run up to the divergence, or the whole run for an end
+stop; stderr says why in one line), 130 on SIGINT.
 """
 
 from __future__ import annotations
@@ -24,15 +25,17 @@ import sys
 
 EXIT_DIVERGED = 3
 """Exit status of a run whose simulation diverged (non-finite state, loop-closure residual,
-or any other divergence the plant reports)."""
+or any other divergence the plant reports) or whose robot reached a cylinder's end stop (the
+run did not do what was asked, even if the simulation went on)."""
 
 EPILOG = ('Prints a table and ends with one JSON line: max_position_error_m, '
           'max_orientation_error_rad, max_stroke_error_m, max_lower_yaw_rad, '
-          'rms_feedback_force_N, sim_seconds, wall_seconds (and mode, scenario, diverged). '
+          'rms_feedback_force_N, sim_seconds, wall_seconds (and mode, scenario, diverged, '
+          'end_stop). '
           'The duration must be a whole number of periods of --rate; a run takes at most '
           '1,000,000 periods and 6,000,000 physics steps. Exit status: 0 done, 2 refused '
-          '(one line on stderr), 3 the simulation diverged (figures up to there, the reason '
-          'on stderr), 130 interrupted.')
+          '(one line on stderr), 3 the simulation diverged (figures up to there) or a leg '
+          'reached its end stop (the reason on stderr), 130 interrupted.')
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -218,6 +221,10 @@ def _report(args, result, plant, title: str) -> int:
         print(f'error: closed-loop: the simulation diverged: {reason}; the figures cover '
               f't = 0 .. {result.sim_seconds:.6g} s of the {args.duration:g} s asked for',
               file=sys.stderr)
+        return EXIT_DIVERGED
+    if result.end_stop:
+        print(f'error: closed-loop: the robot reached an end stop: '
+              f'{cut(result.end_stop, 400)}', file=sys.stderr)
         return EXIT_DIVERGED
     return 0
 
