@@ -39,6 +39,14 @@
        "python3-mujoco-pip" in rosdistro's rosdep/python.yaml resolves to pip "mujoco"
        (debian and ubuntu; on Noble rosdep needs PIP_BREAK_SYSTEM_PACKAGES=1 for pip keys). -->
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <!-- identify (hybrid_robot_dynamics/identification): scipy for the zero-phase filters
+       ("python3-scipy", an apt key in rosdistro's rosdep/python.yaml), cvxpy for the
+       physically consistent fit and the Clarabel solver it calls. rosdep/python.yaml has no
+       apt key for cvxpy and no key at all for clarabel: "python3-cvxpy-pip" resolves to pip
+       "cvxpy" (debian, fedora, ubuntu), and pip's cvxpy requires "clarabel" (and scipy), so
+       that one key brings the solver too, as "mcap-ros2-support" brings "mcap" above. -->
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-cvxpy-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -40,8 +40,11 @@ setup(
     cmdclass={'build_scripts': BuildScripts},
     # mcap: the bag verbs' MCAP reader/writer; zstandard, lz4: chunk compression (imported
     # by mcap and by the bulk writer); mujoco: the simulated robot (hybrid_robot_dynamics/sim,
-    # hybrid_robot_sim). The core library imports numpy only.
-    install_requires=['setuptools', 'numpy', 'pyyaml', 'mcap', 'zstandard', 'lz4', 'mujoco'],
+    # hybrid_robot_sim); scipy, cvxpy, clarabel: ``identify`` (hybrid_robot_dynamics/
+    # identification: zero-phase filters, the semidefinite fit and its solver). The core
+    # library imports numpy only.
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'mcap', 'zstandard', 'lz4', 'mujoco',
+                      'scipy', 'cvxpy', 'clarabel'],
     # Not tests_require: colcon test / setuptools reject it nowadays.
     extras_require={'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'rosbags']},
     zip_safe=True,
