@@ -1,6 +1,7 @@
 """``python -m hybrid_robot_dynamics <verb> ...``: argument parsing and error reporting only.
 
-Verbs: ``simulate`` (the paper's scenarios through the library, to CSV / PNG / a summary).
+Verbs: ``simulate`` (the paper's scenarios through the library, to CSV / PNG / a summary);
+``identify`` (:mod:`.verbs.identify`); the bag verbs and ``closed-loop``.
 Every error becomes one line on stderr and exit status 2, never a traceback. ``simulate``
 runs under :func:`outputs.exit_on_signals`: SIGINT gives status 130 and SIGTERM / SIGHUP
 128 + the signal number, and no temporary file is left behind.
@@ -138,8 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=_simulate)
     from .bag.cli import add_parsers as add_bag_parsers  # record, play, process, info
     from .sim.cli import add_parser as add_closed_loop_parser  # closed-loop (MuJoCo)
+    from .verbs.identify import add_parser as add_identify_parser
     add_bag_parsers(sub)
     add_closed_loop_parser(sub)
+    add_identify_parser(sub)
     return parser
 
 

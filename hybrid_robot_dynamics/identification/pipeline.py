@@ -1,0 +1,281 @@
+"""From a recording to identified parameters: the observation equations, then the fits.
+
+:func:`observations` (every step on each uniform segment, :mod:`.signals`):
+
+1. the strokes lambda (and the measured stroke rates v, when the messages have them) pass a
+   zero-phase low-pass at ``stroke_cutoff_hz``; without measured rates, v is the derivative
+   of the filtered strokes;
+2. the forward kinematics of every sample gives the platforms' pose and twist
+   (:func:`..forward_kinematics` with the stroke rates, following the path);
+3. the accelerations G_ddot and eps are central differences of the twist;
+4. the regressor Y of every sample (:func:`..dynamics.inverse_dynamics_regressor`);
+5. parallel filtering (Gautier): Y and the measured efforts pass the same zero-phase
+   low-pass at ``force_cutoff_hz`` -- f = Y theta holds for the filtered pair, since the
+   filter is linear -- and both are decimated to ``decimated_rate_hz``, ``trim_s`` left out
+   at both ends of each segment (the filters' end transients).
+
+:func:`fit` then estimates (:mod:`.solve`): base parameters, weighted least squares with the
+relative standard deviations, the excitation check, and the physically consistent solution
+that becomes the params file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import HybridRobotError
+from ..model import LEG_NAMES, RobotModel, build_model
+from . import signals, solve
+from .errors import KinematicsError, RecordingError, SolverError
+from .inertial import Parameterisation
+from .recording import Recording
+
+Progress = Callable[[str, int, int], None]
+"""``progress(stage, done, total)``: called while observations are built."""
+
+
+@dataclass(frozen=True)
+class Options:
+    """The pipeline's settings (the defaults are the documented ones, doc/identification.md).
+
+    ``stroke_cutoff_hz``: low-pass of the strokes (and measured stroke rates) before the
+    kinematics; ``force_cutoff_hz``: the parallel low-pass of the regressor and the efforts;
+    ``filter_order``: Butterworth order of both (each run forward and backward);
+    ``decimated_rate_hz``: rate of the observations; ``trim_s``: left out at both ends of
+    each segment; ``min_segment_s``: shorter segments are left out; ``max_condition``: the
+    largest condition number of the weighted base regressor (unit columns) accepted;
+    ``prior_pull``: weight of the prior in the directions the data cannot see;
+    ``margin_kg``: smallest eigenvalue each body's scaled pseudo-inertia matrix keeps."""
+
+    stroke_cutoff_hz: float = 20.0
+    force_cutoff_hz: float = 10.0
+    filter_order: int = 4
+    decimated_rate_hz: float = 100.0
+    trim_s: float = 0.25
+    min_segment_s: float = 1.0
+    max_condition: float = 1e5
+    prior_pull: float = 1e-3
+    margin_kg: float = 1e-6
+
+    def check(self) -> None:
+        """:class:`ValueError` naming the option for a value outside its range."""
+        for name in ('stroke_cutoff_hz', 'force_cutoff_hz', 'decimated_rate_hz',
+                     'max_condition', 'prior_pull', 'margin_kg', 'min_segment_s'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f'{name} must be a positive number, got {v!r}')
+        if not (math.isfinite(self.trim_s) and self.trim_s >= 0):
+            raise ValueError(f'trim_s must be >= 0, got {self.trim_s!r}')
+        if not 1 <= self.filter_order <= 10:
+            raise ValueError(f'filter_order must be 1 .. 10, got {self.filter_order!r}')
+        if self.force_cutoff_hz >= self.decimated_rate_hz / 2:
+            raise ValueError(f'force_cutoff_hz ({self.force_cutoff_hz:g}) must be below half '
+                             f'the decimated rate ({self.decimated_rate_hz:g} Hz)')
+
+
+MIN_ROWS_PER_PARAMETER = 4
+"""The observations must have at least this many samples per regressor parameter."""
+WINDOW = 16384
+"""Samples of the regressor built and filtered at a time (bounded memory)."""
+
+
+@dataclass
+class Observations:
+    """``t`` (m,) s; ``Y`` (m, 6, p); ``f`` (m, 6) filtered and decimated; ``names`` (p,);
+    ``rate_hz`` of the recording, ``decimated_rate_hz``; ``independent_fraction`` of the rows
+    (2 x the force filter's noise bandwidth / decimated rate); ``samples`` used;
+    ``duration_s``; ``notes``."""
+
+    t: np.ndarray
+    Y: np.ndarray
+    f: np.ndarray
+    names: tuple
+    rate_hz: float
+    decimated_rate_hz: float
+    independent_fraction: float
+    samples: int
+    duration_s: float
+    notes: list = field(default_factory=list)
+
+
+def _regressor(model: RobotModel, state):
+    from ..dynamics import inverse_dynamics_regressor
+    reg = inverse_dynamics_regressor(model, state)
+    return np.asarray(reg.matrix), tuple(reg.names)
+
+
+def _kinematics(model: RobotModel, strokes, rates, t0: float, dt: float):
+    from .. import forward_kinematics
+    try:
+        return forward_kinematics(model, strokes, stroke_rates=rates)
+    except HybridRobotError as err:
+        where = ''
+        if err.sample is not None:
+            where = f' at t = {t0 + err.sample * dt:.4f} s'
+        raise KinematicsError('strokes', None, f'the forward kinematics refuses the filtered '
+                              f'strokes{where}: {err}') from None
+
+
+def observations(rec: Recording, model: RobotModel, opt: Options = Options(),
+                 progress: Progress | None = None) -> Observations:
+    """The filtered, decimated observation equations of a recording (module docstring)."""
+    from ..dynamics import PlatformState
+
+    opt.check()
+    segs, dt, notes = signals.uniform_segments(
+        rec.stamp_ns, [rec.stroke, rec.stroke_rate, rec.effort],
+        max(opt.min_segment_s, 2 * opt.trim_s), what=f'{rec.source} header.stamp')
+    notes = list(rec.notes) + notes
+    if not segs:
+        raise RecordingError(rec.source, f'{len(rec)} samples', f'too few samples: no stretch '
+                             f'of the recording lasts {max(opt.min_segment_s, 2 * opt.trim_s):g}'
+                             ' s without a gap')
+    fs = 1.0 / dt
+    if fs < 2.5 * opt.stroke_cutoff_hz:
+        raise RecordingError('sample rate', f'{fs:.4g} Hz', f'too low for the stroke filter at '
+                             f'{opt.stroke_cutoff_hz:g} Hz (needs at least '
+                             f'{2.5 * opt.stroke_cutoff_hz:g} Hz)')
+    step = max(1, int(round(fs / opt.decimated_rate_hz)))
+    dec_rate = fs / step
+    sos_q = signals.lowpass_sos(opt.stroke_cutoff_hz, fs, opt.filter_order)
+    sos_f = (signals.lowpass_sos(opt.force_cutoff_hz, fs, opt.filter_order)
+             if opt.force_cutoff_hz < fs / 2 else None)
+    pad_q = int(math.ceil(3 * fs / opt.stroke_cutoff_hz))
+    pad_f = int(math.ceil(3 * fs / opt.force_cutoff_hz))
+    trim = int(math.ceil(opt.trim_s * fs))
+    total = sum(len(s) for s in segs)
+    done = 0
+    parts_t, parts_Y, parts_f = [], [], []
+    names = None
+    for seg in segs:
+        lam, rate, effort = seg.columns
+        n = len(seg)
+        lam_f = signals.zero_phase(sos_q, lam, pad_q)
+        rate_f = (signals.zero_phase(sos_q, rate, pad_q) if rate is not None
+                  else signals.derivative(lam_f, seg.dt))
+        if progress:
+            progress('kinematics', done, total)
+        fk = _kinematics(model, lam_f, rate_f, float(seg.t[0]), seg.dt)
+        acc = signals.derivative(fk.velocity, seg.dt)
+        eps = signals.derivative(fk.angular_velocity, seg.dt)
+        state = PlatformState(np.asarray(fk.position), np.asarray(fk.velocity), acc,
+                              np.asarray(fk.quaternion), np.asarray(fk.angular_velocity), eps)
+        for start, stop, keep0, keep1 in signals.windows(n, WINDOW, pad_f):
+            Y, names = _regressor(model, state.slice(slice(start, stop)))
+            fw = effort[start:stop]
+            if sos_f is not None:
+                Y = signals.zero_phase(sos_f, Y, pad_f)
+                fw = signals.zero_phase(sos_f, fw, pad_f)
+            lo = max(keep0, trim)
+            hi = min(keep1, n - trim)
+            first = lo + (-lo) % step
+            if first < hi:
+                idx = np.arange(first, hi, step)
+                parts_t.append(seg.t[idx])
+                parts_Y.append(Y[idx - start])
+                parts_f.append(fw[idx - start])
+            if progress:
+                progress('regressor', done + keep1, total)
+        done += n
+    if progress:
+        progress('regressor', total, total)
+    p = len(names)
+    t = np.concatenate(parts_t) if parts_t else np.empty(0)
+    need = MIN_ROWS_PER_PARAMETER * p
+    if len(t) < need:
+        raise RecordingError(rec.source, f'{len(rec)} samples', f'too few samples: '
+                             f'{len(t)} remain after filtering and decimation to '
+                             f'{dec_rate:.4g} Hz; identification needs at least {need} '
+                             f'({need / dec_rate:.3g} s)')
+    if sos_f is not None:
+        bw = signals.noise_bandwidth(sos_f, fs)
+        frac = min(1.0, 2.0 * bw / dec_rate)
+    else:
+        frac = 1.0
+    return Observations(t, np.concatenate(parts_Y), np.concatenate(parts_f), names, fs,
+                        dec_rate, frac, total, float(sum(s.t[-1] - s.t[0] for s in segs)),
+                        notes)
+
+
+@dataclass
+class Identification:
+    """What :func:`fit` found.
+
+    ``model``: the identified model (the prior's parameters with the inertial ones
+    replaced); ``parameters``: its params-file entries that changed (``{name: value}``);
+    ``theta`` (p,) its regressor vector, ``theta_prior``, ``theta_least_squares`` (the
+    least-squares solution that keeps the prior in the directions the data cannot see);
+    ``base``: :class:`~.solve.BaseParameters`; ``least_squares``: :class:`~.solve.LeastSquares`;
+    ``consistent``: :class:`~.solve.ConsistentFit`; ``least_squares_eigenvalues``: the bodies'
+    smallest pseudo-inertia eigenvalues of the least-squares vector; ``residuals``: relative
+    RMS force errors per actuator on the observations, ``{'identified' | 'least_squares' |
+    'prior': (6,)}``; ``predicted``: ``{'identified' | 'prior': (m, 6)}`` forces."""
+
+    model: RobotModel
+    parameters: dict
+    theta: np.ndarray
+    theta_prior: np.ndarray
+    theta_least_squares: np.ndarray
+    base: solve.BaseParameters
+    least_squares: solve.LeastSquares
+    consistent: solve.ConsistentFit
+    least_squares_eigenvalues: dict
+    residuals: dict
+    predicted: dict
+    names: tuple
+
+
+def relative_rms(f: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+    """RMS(f - predicted) / RMS(f) per actuator (6,)."""
+    err = np.sqrt(np.mean((f - predicted) ** 2, axis=0))
+    ref = np.sqrt(np.mean(f ** 2, axis=0))
+    return err / np.maximum(ref, 1e-300)
+
+
+def fit(obs: Observations, prior: RobotModel, opt: Options = Options()) -> Identification:
+    """The estimates from the observations (module docstring); the identified model is built
+    (and so checked) by :func:`..model.build_model` on the prior's parameters."""
+    par = Parameterisation(obs.names, prior)
+    names = par.names
+    theta_prior = par.theta(prior.parameters)
+    A, _ = solve.stack(obs.Y, obs.f)
+    base = solve.base_parameters(A, names)
+    # Y theta = Y_I theta_I + Y_D theta_D = Y_I (theta_I + beta theta_D): Y_I is the base
+    # regressor of the base parameters
+    Yb = obs.Y[:, :, base.independent]
+    ls = solve.weighted_least_squares(Yb, obs.f, obs.independent_fraction)
+    solve.check_excitation(ls, base, opt.max_condition)
+    W, y = solve.stack(obs.Y, obs.f, ls.weights)
+    # least squares that keeps the prior where the data see nothing (minimum norm, scaled)
+    S = solve.parameter_scales(names, theta_prior)
+    d, *_ = np.linalg.lstsq(W * S, y - W @ theta_prior, rcond=None)
+    theta_ls = theta_prior + S * d
+    cf = solve.consistent_fit(W, y, theta_prior, par.bodies, names, base.rank,
+                              pull=opt.prior_pull, margin=opt.margin_kg)
+    low = {k: v for k, v in cf.min_eigenvalues.items() if v < 0.0}
+    if low:
+        raise SolverError('consistent fit', low, 'the solution is not physically consistent '
+                          '(a body\'s pseudo-inertia matrix has a negative eigenvalue)')
+    over = par.overrides(cf.theta)
+    try:
+        model = build_model(over, base=prior.parameters)
+    except HybridRobotError as err:
+        raise SolverError('consistent fit', None, f'the solution does not load as a model: '
+                          f'{err}') from err
+    pred = {'identified': np.einsum('mkp,p->mk', obs.Y, cf.theta),
+            'least_squares': np.einsum('mkp,p->mk', obs.Y, theta_ls),
+            'prior': np.einsum('mkp,p->mk', obs.Y, theta_prior)}
+    residuals = {k: relative_rms(obs.f, v) for k, v in pred.items()}
+    changed = {k: v for k, v in over.items()
+               if list(np.atleast_1d(prior.parameters.get(k))) != list(np.atleast_1d(v))}
+    return Identification(model, changed, cf.theta, theta_prior, theta_ls, base, ls, cf,
+                          par.consistency(theta_ls), residuals, pred, names)
+
+
+def leg_table(values: np.ndarray, fmt: str = '{:.3g}') -> dict:
+    """``{'A': v_A, ...}`` of a (6,) array."""
+    return {leg: float(fmt.format(v)) if fmt else float(v) for leg, v in zip(LEG_NAMES, values)}

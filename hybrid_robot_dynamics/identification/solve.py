@@ -1,0 +1,273 @@
+"""The estimators: base parameters, weighted least squares with standard deviations, the
+excitation check, and the physically consistent fit.
+
+Notation: the observations are ``Y`` (m, 6, p) and ``f`` (m, 6): m (filtered, decimated)
+samples of the six actuators, ``f = Y theta``.
+
+* **Weights** (Gautier's IDIM-WLS): an ordinary least-squares fit first; each actuator's rows
+  are then divided by the standard deviation of its residual, so every actuator counts by its
+  own noise level (A-C push tens of newtons, D-F a few).
+* **Base parameters**: the columns of the weighted regressor, each scaled to unit length, by
+  QR with column pivoting; ``rank`` columns are independent (``|R_ii| > RANK_TOLERANCE
+  |R_00|``), each other column is a combination of them (or zero), so the data determine only
+  ``theta_base = theta_I + beta theta_D``.
+* **Standard deviations** of the base parameters: ``s^2 (W_b^T W_b)^-1`` with ``s^2`` the
+  weighted residual variance, the residual count taken as the independent samples the
+  zero-phase filter leaves (its noise bandwidth), not the decimated rows.
+* **Excitation**: the weighted base regressor with unit columns must have a condition number
+  below ``max_condition``; otherwise the base parameters in its weakest directions are named.
+* **Consistent fit**: minimise the weighted residual plus a small pull toward the prior in the
+  directions the data cannot see (the null space of the weighted regressor), subject to every
+  body's pseudo-inertia matrix minus a margin being positive semidefinite (:mod:`.inertial`):
+  a semidefinite program, solved by cvxpy with Clarabel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .errors import ExcitationError, SolverError
+from .inertial import Body
+
+RANK_TOLERANCE = 1e-9
+"""A column whose pivoted |R_ii| (unit columns) is below this fraction of |R_00| depends on
+the columns before it."""
+ZERO_COLUMN = 1e-12
+"""A column whose norm is below this fraction of the largest column's has no effect."""
+
+
+@dataclass
+class BaseParameters:
+    """``independent`` (r,) and ``dependent`` (p - r,) column indices; ``beta`` (r, p - r):
+    ``theta_base = theta[independent] + beta @ theta[dependent]``; ``names`` (r,) texts of the
+    combinations; ``unseen`` the names of columns with no effect at all."""
+
+    independent: np.ndarray
+    dependent: np.ndarray
+    beta: np.ndarray
+    names: list[str]
+    unseen: list[str]
+
+    @property
+    def rank(self) -> int:
+        return len(self.independent)
+
+    def values(self, theta: np.ndarray) -> np.ndarray:
+        th = np.asarray(theta, dtype=float)
+        return th[self.independent] + self.beta @ th[self.dependent]
+
+    def terms(self, i: int, names: Sequence[str]) -> dict[str, float]:
+        """The combination of base parameter ``i`` as ``{parameter: coefficient}``."""
+        out = {names[int(self.independent[i])]: 1.0}
+        for j, d in enumerate(self.dependent):
+            if self.beta[i, j] != 0.0:
+                out[names[int(d)]] = float(self.beta[i, j])
+        return out
+
+
+def base_parameters(W: np.ndarray, names: Sequence[str]) -> BaseParameters:
+    """The base parameters of a stacked regressor ``W`` (rows, p) by QR with column pivoting
+    on unit columns (see the module docstring)."""
+    from scipy.linalg import qr
+
+    W = np.asarray(W, dtype=float)
+    norms = np.linalg.norm(W, axis=0)
+    seen = norms > ZERO_COLUMN * max(norms.max(), 1e-300)
+    cols = np.flatnonzero(seen)
+    Wn = W[:, cols] / norms[cols]
+    _, R, perm = qr(Wn, mode='economic', pivoting=True)
+    d = np.abs(np.diag(R))
+    rank = int(np.sum(d > RANK_TOLERANCE * d[0])) if len(d) else 0
+    indep = np.sort(cols[perm[:rank]])
+    dep = np.array(sorted(set(range(W.shape[1])) - set(indep.tolist())), dtype=int)
+    if len(dep):
+        beta, *_ = np.linalg.lstsq(W[:, indep], W[:, dep], rcond=None)
+        # coefficients are geometry (lengths, their squares) or exact zeros: drop round-off
+        scale = np.abs(beta).max(initial=0.0)
+        beta[np.abs(beta) < 1e-9 * max(scale, 1.0)] = 0.0
+    else:
+        beta = np.zeros((rank, 0))
+    base = BaseParameters(indep, dep, beta, [], [names[i] for i in np.flatnonzero(~seen)])
+    base.names = [combination_text(base.terms(i, names)) for i in range(rank)]
+    return base
+
+
+def combination_text(terms: dict[str, float]) -> str:
+    """``a + 0.25 b - c``: a combination of parameters as text."""
+    out = ''
+    for k, (name, c) in enumerate(terms.items()):
+        if k == 0:
+            out = name if c == 1.0 else f'{c:.6g} {name}'
+            continue
+        sign = '-' if c < 0 else '+'
+        mag = abs(c)
+        out += f' {sign} {name}' if mag == 1.0 else f' {sign} {mag:.6g} {name}'
+    return out
+
+
+def stack(Y: np.ndarray, f: np.ndarray, weights: np.ndarray | None = None
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (m * 6, p) and (m * 6,) of the observations, actuator k's divided by
+    ``weights[k]`` (its noise standard deviation) when given."""
+    Y = np.asarray(Y, dtype=float)
+    f = np.asarray(f, dtype=float)
+    if weights is not None:
+        Y = Y / weights[None, :, None]
+        f = f / weights[None, :]
+    return Y.reshape(-1, Y.shape[-1]), f.reshape(-1)
+
+
+@dataclass
+class LeastSquares:
+    """A weighted least-squares fit of the base parameters: ``theta_base`` (r,),
+    ``weights`` (6,) (N, the residual standard deviation of each actuator of the unweighted
+    fit), ``std`` (r,) standard deviations, ``relative_std`` (r,) |std / theta_base|,
+    ``condition`` of the weighted base regressor with unit columns, ``singular_values``
+    of that matrix (descending), ``right_vectors`` its right singular vectors (columns)."""
+
+    theta_base: np.ndarray
+    weights: np.ndarray
+    std: np.ndarray
+    relative_std: np.ndarray
+    condition: float
+    singular_values: np.ndarray
+    right_vectors: np.ndarray
+
+
+def weighted_least_squares(Yb: np.ndarray, f: np.ndarray, independent_fraction: float = 1.0
+                           ) -> LeastSquares:
+    """IDIM-WLS on the base regressor ``Yb`` (m, 6, r) and forces ``f`` (m, 6).
+    ``independent_fraction``: the fraction of the rows that are independent samples of the
+    noise (the filter's 2 * noise bandwidth / decimated rate, at most 1)."""
+    A, y = stack(Yb, f)
+    theta0, *_ = np.linalg.lstsq(A, y, rcond=None)
+    res = (np.asarray(f) - np.einsum('mkr,r->mk', Yb, theta0))
+    m = res.shape[0]
+    r = Yb.shape[-1]
+    dof = max(m - r / 6.0, 1.0)
+    sigma = np.sqrt(np.sum(res * res, axis=0) / dof)
+    scale = np.sqrt(np.mean(np.asarray(f) ** 2, axis=0))
+    floor = 1e-12 * np.maximum(scale, 1e-300)
+    sigma = np.maximum(sigma, floor)
+    Aw, yw = stack(Yb, f, sigma)
+    norms = np.linalg.norm(Aw, axis=0)
+    U, s, Vt = np.linalg.svd(Aw / norms, full_matrices=False)
+    theta = (Vt.T @ ((U.T @ yw) / s)) / norms
+    rw = yw - Aw @ theta
+    n_eff = max(len(yw) * min(1.0, independent_fraction), r + 1.0)
+    # correlated residuals: n rows carry n_eff independent samples; cov = s2 (A^T A)^-1 with
+    # s2 = |rw|^2 / (n_eff - r) (the residual variance times the correlation length n / n_eff)
+    s2 = float(rw @ rw) / (n_eff - r)
+    # cov = s2 (Aw^T Aw)^-1 = s2 (V S^-2 V^T) / (norms norms^T)
+    cov_diag = s2 * np.sum((Vt.T / s) ** 2, axis=1) / norms ** 2
+    std = np.sqrt(cov_diag)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        rel = np.where(theta != 0.0, std / np.abs(theta), np.inf)
+    return LeastSquares(theta, sigma, std, rel, float(s[0] / s[-1]), s, Vt.T)
+
+
+def check_excitation(fit: LeastSquares, base: BaseParameters, max_condition: float) -> None:
+    """:class:`ExcitationError` when the weighted base regressor's condition number exceeds
+    ``max_condition``, naming the base parameters of its weakest directions."""
+    s = fit.singular_values
+    weak = np.flatnonzero(s < s[0] / max_condition)
+    if not len(weak):
+        return
+    named = []
+    for j in weak[::-1]:
+        v = np.abs(fit.right_vectors[:, j])
+        for i in np.argsort(-v):
+            if v[i] < 0.25 * v.max():
+                break
+            if base.names[i] not in named:
+                named.append(base.names[i])
+    raise ExcitationError('excitation', named, f'the motion excites too little: the '
+                          f'condition number of the weighted base regressor is '
+                          f'{fit.condition:.3g} (at most {max_condition:.3g}); the data '
+                          f'cannot determine {len(weak)} direction(s), made of these base '
+                          'parameters; record a richer motion (scenario excitation)')
+
+
+@dataclass
+class ConsistentFit:
+    """The physically consistent solution ``theta`` (p,), the solver's status and time, and
+    the smallest eigenvalue of each body's scaled pseudo-inertia matrix (kg)."""
+
+    theta: np.ndarray
+    status: str
+    solve_seconds: float
+    min_eigenvalues: dict
+
+
+SCALE_FLOORS = {'mass': 0.1, 'inertia': 1e-3, 'moment': 1e-3}
+"""Parameter scales of the fit's variables: the prior's magnitude, at least this (kg, kg m^2,
+kg m), so that a zero prior still has a scale."""
+
+
+def parameter_scales(names: Sequence[str], prior: np.ndarray) -> np.ndarray:
+    out = np.empty(len(names))
+    for i, n in enumerate(names):
+        kind = ('mass' if n.endswith('_mass') else 'moment' if 'first_moment' in n
+                else 'inertia')
+        out[i] = max(abs(float(prior[i])), SCALE_FLOORS[kind])
+    return out
+
+
+def consistent_fit(W: np.ndarray, y: np.ndarray, prior: np.ndarray, bodies: Sequence[Body],
+                   names: Sequence[str], rank: int, *, pull: float, margin: float
+                   ) -> ConsistentFit:
+    """The physically consistent fit (see the module docstring) of the weighted stacked rows
+    ``W`` (rows, p), ``y`` (rows,); ``prior`` (p,); ``rank`` the number of directions the data
+    determine; ``pull`` the weight of the prior in the others (relative to the data's largest
+    singular value squared); ``margin`` (kg) the smallest eigenvalue each body's scaled
+    pseudo-inertia matrix must keep."""
+    import time
+
+    import cvxpy as cp
+
+    prior = np.asarray(prior, dtype=float)
+    p = len(prior)
+    S = parameter_scales(names, prior)
+    A = np.asarray(W, dtype=float) * S
+    r0 = np.asarray(y, dtype=float) - np.asarray(W, dtype=float) @ prior
+    # compress: |A d - r0|^2 = |R d - Q^T r0|^2 + const
+    Q, R = np.linalg.qr(A, mode='reduced')
+    z = Q.T @ r0
+    norm = np.linalg.norm(R, 2)
+    if not np.isfinite(norm) or norm == 0.0:
+        raise SolverError('regressor', None, 'the observations are all zero')
+    R = R / norm
+    z = z / norm
+    _, _, Vt = np.linalg.svd(R)
+    null = Vt[rank:].T  # (p, p - rank): directions the data do not see
+    d = cp.Variable(p)
+    objective = cp.sum_squares(R @ d - z)
+    if null.shape[1]:
+        objective = objective + pull * cp.sum_squares(null.T @ d)
+    constraints = []
+    for b in bodies:
+        k = b.constant.shape[0]
+        const = b.matrix(prior) - margin * np.eye(k)
+        coef = (b.basis * S[:, None, None]).reshape(p, k * k).T  # (k*k, p), row-major
+        expr = cp.reshape(coef @ d, (k, k), order='C') + const
+        if k == 1:
+            constraints.append(expr >= 0)
+        else:
+            Z = cp.Variable((k, k), PSD=True)
+            constraints.append(Z == expr)
+    problem = cp.Problem(cp.Minimize(objective), constraints)
+    t0 = time.perf_counter()
+    try:
+        problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
+                      tol_feas=1e-12, max_iter=500)
+    except cp.error.SolverError as err:
+        raise SolverError('consistent fit', None, f'Clarabel failed: {err}') from err
+    seconds = time.perf_counter() - t0
+    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or d.value is None:
+        raise SolverError('consistent fit', problem.status, 'no optimal solution')
+    theta = prior + S * np.asarray(d.value, dtype=float)
+    eig = {b.name: b.min_eigenvalue(theta) for b in bodies}
+    return ConsistentFit(theta, str(problem.status), seconds, eig)
