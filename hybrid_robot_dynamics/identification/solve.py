@@ -16,10 +16,11 @@ samples of the six actuators, ``f = Y theta``.
   zero-phase filter leaves (its noise bandwidth), not the decimated rows.
 * **Excitation**: the weighted base regressor with unit columns must have a condition number
   below ``max_condition``; otherwise the base parameters in its weakest directions are named.
-* **Consistent fit**: minimise the weighted residual plus a small pull toward the prior in the
-  directions the data cannot see (the null space of the weighted regressor), subject to every
-  body's pseudo-inertia matrix minus a margin being positive semidefinite (:mod:`.inertial`):
-  a semidefinite program, solved by cvxpy with Clarabel.
+* **Consistent fit**: the weighted residual is minimised subject to every body's
+  pseudo-inertia matrix minus a margin being positive semidefinite (:mod:`.inertial`); then,
+  among the solutions that fit as well, the one nearest the prior in the directions the data
+  cannot see (the null space of the weighted regressor) is taken. Two semidefinite programs,
+  solved by cvxpy with Clarabel.
 """
 
 from __future__ import annotations
@@ -99,12 +100,12 @@ def combination_text(terms: dict[str, float]) -> str:
     """``a + 0.25 b - c``: a combination of parameters as text."""
     out = ''
     for k, (name, c) in enumerate(terms.items()):
+        unit = abs(abs(c) - 1.0) < 1e-9
         if k == 0:
-            out = name if c == 1.0 else f'{c:.6g} {name}'
+            out = name if unit and c > 0 else f'{c:.6g} {name}'
             continue
         sign = '-' if c < 0 else '+'
-        mag = abs(c)
-        out += f' {sign} {name}' if mag == 1.0 else f' {sign} {mag:.6g} {name}'
+        out += f' {sign} {name}' if unit else f' {sign} {abs(c):.6g} {name}'
     return out
 
 
@@ -193,8 +194,9 @@ def check_excitation(fit: LeastSquares, base: BaseParameters, max_condition: flo
 
 @dataclass
 class ConsistentFit:
-    """The physically consistent solution ``theta`` (p,), the solver's status and time, and
-    the smallest eigenvalue of each body's scaled pseudo-inertia matrix (kg)."""
+    """The physically consistent solution ``theta`` (p,), which steps ran (``status``) and
+    their time, and the smallest eigenvalue of each body's scaled pseudo-inertia matrix
+    (kg)."""
 
     theta: np.ndarray
     status: str
@@ -217,13 +219,19 @@ def parameter_scales(names: Sequence[str], prior: np.ndarray) -> np.ndarray:
 
 
 def consistent_fit(W: np.ndarray, y: np.ndarray, prior: np.ndarray, bodies: Sequence[Body],
-                   names: Sequence[str], rank: int, *, pull: float, margin: float
+                   names: Sequence[str], rank: int, *, tolerance: float, margin: float
                    ) -> ConsistentFit:
-    """The physically consistent fit (see the module docstring) of the weighted stacked rows
-    ``W`` (rows, p), ``y`` (rows,); ``prior`` (p,); ``rank`` the number of directions the data
-    determine; ``pull`` the weight of the prior in the others (relative to the data's largest
-    singular value squared); ``margin`` (kg) the smallest eigenvalue each body's scaled
-    pseudo-inertia matrix must keep."""
+    """The physically consistent fit of the weighted stacked rows ``W`` (rows, p), ``y``
+    (rows,), in two convex steps (both semidefinite programs, Clarabel):
+
+    1. the smallest weighted residual ``r*`` of any vector whose bodies' scaled
+       pseudo-inertia matrices keep ``margin`` (kg) as smallest eigenvalue;
+    2. among the vectors with that residual (within ``tolerance`` of the data's energy, plus
+       ``tolerance`` of ``r*``), the one nearest the ``prior`` (p,) in the directions the data
+       do not see (``rank`` of them do; scaled by :func:`parameter_scales`).
+
+    So the data decide every direction they see, also where a constraint binds, and the
+    prior only what they leave open."""
     import time
 
     import cvxpy as cp
@@ -233,7 +241,7 @@ def consistent_fit(W: np.ndarray, y: np.ndarray, prior: np.ndarray, bodies: Sequ
     S = parameter_scales(names, prior)
     A = np.asarray(W, dtype=float) * S
     r0 = np.asarray(y, dtype=float) - np.asarray(W, dtype=float) @ prior
-    # compress: |A d - r0|^2 = |R d - Q^T r0|^2 + const
+    # compress: |A d - r0|^2 = |R d - Q^T r0|^2 + (|r0|^2 - |Q^T r0|^2)
     Q, R = np.linalg.qr(A, mode='reduced')
     z = Q.T @ r0
     norm = np.linalg.norm(R, 2)
@@ -241,33 +249,61 @@ def consistent_fit(W: np.ndarray, y: np.ndarray, prior: np.ndarray, bodies: Sequ
         raise SolverError('regressor', None, 'the observations are all zero')
     R = R / norm
     z = z / norm
+    energy = float(np.dot(y, y)) / norm ** 2
     _, _, Vt = np.linalg.svd(R)
     null = Vt[rank:].T  # (p, p - rank): directions the data do not see
     d = cp.Variable(p)
-    objective = cp.sum_squares(R @ d - z)
+    constraints = _body_constraints(cp, d, bodies, prior, S, margin)
+    t0 = time.perf_counter()
+    fit = _solve(cp, cp.Problem(cp.Minimize(cp.sum_squares(R @ d - z)), constraints), d,
+                 'data')
+    status = 'data only'
     if null.shape[1]:
-        objective = objective + pull * cp.sum_squares(null.T @ d)
-    constraints = []
+        best = float(np.sum((R @ fit - z) ** 2))
+        bound = best * (1.0 + tolerance) + tolerance * energy
+        second = cp.Problem(cp.Minimize(cp.sum_squares(null.T @ d)),
+                            constraints + [cp.sum_squares(R @ d - z) <= bound])
+        fit = _solve(cp, second, d, 'prior')
+        status = 'data, then the prior'
+    seconds = time.perf_counter() - t0
+    theta = prior + S * fit
+    eig = {b.name: b.min_eigenvalue(theta) for b in bodies}
+    return ConsistentFit(theta, status, seconds, eig)
+
+
+def _body_constraints(cp, d, bodies: Sequence[Body], prior: np.ndarray, S: np.ndarray,
+                      margin: float) -> list:
+    """Each body's scaled pseudo-inertia matrix at ``prior + S d`` minus ``margin`` I is
+    positive semidefinite (a scalar >= for the 1 x 1 ones)."""
+    p = len(prior)
+    out = []
     for b in bodies:
         k = b.constant.shape[0]
         const = b.matrix(prior) - margin * np.eye(k)
         coef = (b.basis * S[:, None, None]).reshape(p, k * k).T  # (k*k, p), row-major
         expr = cp.reshape(coef @ d, (k, k), order='C') + const
         if k == 1:
-            constraints.append(expr >= 0)
+            out.append(expr >= 0)
         else:
             Z = cp.Variable((k, k), PSD=True)
-            constraints.append(Z == expr)
-    problem = cp.Problem(cp.Minimize(objective), constraints)
-    t0 = time.perf_counter()
+            out.append(Z == expr)
+    return out
+
+
+SOLVER_TOLERANCE = 1e-10
+"""Clarabel's gap and feasibility tolerances (the problems are scaled to unit size)."""
+
+
+def _solve(cp, problem, d, what: str) -> np.ndarray:
+    import warnings
     try:
-        problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
-                      tol_feas=1e-12, max_iter=500)
+        with warnings.catch_warnings():  # an inaccurate solution is judged below, not warned
+            warnings.simplefilter('ignore', UserWarning)
+            problem.solve(solver=cp.CLARABEL, tol_gap_abs=SOLVER_TOLERANCE,
+                          tol_gap_rel=SOLVER_TOLERANCE, tol_feas=SOLVER_TOLERANCE,
+                          max_iter=500)
     except cp.error.SolverError as err:
-        raise SolverError('consistent fit', None, f'Clarabel failed: {err}') from err
-    seconds = time.perf_counter() - t0
+        raise SolverError('consistent fit', what, f'Clarabel failed: {err}') from err
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or d.value is None:
-        raise SolverError('consistent fit', problem.status, 'no optimal solution')
-    theta = prior + S * np.asarray(d.value, dtype=float)
-    eig = {b.name: b.min_eigenvalue(theta) for b in bodies}
-    return ConsistentFit(theta, str(problem.status), seconds, eig)
+        raise SolverError('consistent fit', what, f'no optimal solution ({problem.status})')
+    return np.asarray(d.value, dtype=float)

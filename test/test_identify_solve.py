@@ -1,0 +1,109 @@
+"""The estimators on linear problems whose answers are known: base parameters of a regressor
+with built-in dependencies and a dead column; the standard deviations of weighted least
+squares against the scatter of repeated fits (white and low-pass filtered noise); the
+excitation check naming the weak parameters; the semidefinite fit keeping a body physical
+and leaving unseen directions at the prior."""
+
+import numpy as np
+import pytest
+
+from hybrid_robot_dynamics.identification import signals, solve
+from hybrid_robot_dynamics.identification.errors import ExcitationError
+from hybrid_robot_dynamics.identification.inertial import Body
+
+NAMES = ['a_mass', 'b', 'c', 'd', 'e_mass']
+
+
+def _regressor(m, rng):
+    """(m, 6, 5): column c = b + 0.25 a (a dependency), column d zero (no effect)."""
+    Y = rng.normal(size=(m, 6, 5))
+    Y[:, :, 2] = Y[:, :, 1] + 0.25 * Y[:, :, 0]
+    Y[:, :, 3] = 0.0
+    return Y
+
+
+def test_base_parameters_find_the_dependency_and_the_dead_column():
+    rng = np.random.default_rng(0)
+    Y = _regressor(200, rng)
+    base = solve.base_parameters(Y.reshape(-1, 5), NAMES)
+    assert base.rank == 3
+    assert base.unseen == ['d']
+    theta = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    # Y theta = Y_I theta_base
+    np.testing.assert_allclose(Y[:, :, base.independent] @ base.values(theta), Y @ theta,
+                               rtol=1e-12, atol=1e-12)
+    # which of a, b, c the pivoting keeps is its choice; the combinations follow from it
+    assert sorted(base.names) == ['a_mass - 0.25 b', 'c + b', 'e_mass'], base.names
+
+
+def test_standard_deviations_match_the_scatter_of_repeated_fits():
+    rng = np.random.default_rng(1)
+    fs, m = 1000.0, 6000
+    t = np.arange(m) / fs
+    # slowly varying regressor (as a motion's), 3 columns
+    Y = np.stack([np.sin(2 * np.pi * 0.3 * t), np.cos(2 * np.pi * 0.5 * t), np.ones(m)],
+                 axis=1)[:, None, :] * np.array([1, 2, 3, 4, 5, 6.0])[None, :, None]
+    theta = np.array([2.0, -1.0, 0.5])
+    sigma = np.array([0.1, 0.1, 0.1, 0.02, 0.02, 0.02])
+    sos = signals.lowpass_sos(10.0, fs, 4)
+    step = 10
+    frac = min(1.0, 2 * signals.noise_bandwidth(sos, fs) / (fs / step))
+    est, stds = [], []
+    for k in range(40):
+        f = Y @ theta + rng.normal(size=(m, 6)) * sigma
+        Yf = signals.zero_phase(sos, Y, 300)[::step]
+        ff = signals.zero_phase(sos, f, 300)[::step]
+        fit = solve.weighted_least_squares(Yf, ff, frac)
+        est.append(fit.theta_base)
+        stds.append(fit.std)
+    scatter = np.std(est, axis=0)
+    predicted = np.mean(stds, axis=0)
+    # 40 fits: the scatter's own uncertainty is about 11 %
+    np.testing.assert_allclose(predicted, scatter, rtol=0.35)
+    # without the correction for the filtered noise the prediction would be ~2x too small
+    assert np.all(predicted > 0.6 * scatter)
+
+
+def test_excitation_check_names_the_weak_combination():
+    rng = np.random.default_rng(2)
+    Y = rng.normal(size=(300, 6, 3))
+    Y[:, :, 2] = Y[:, :, 0] + 1e-7 * rng.normal(size=(300, 6))
+    f = Y @ np.array([1.0, 2.0, 3.0]) + 0.01 * rng.normal(size=(300, 6))
+    fit = solve.weighted_least_squares(Y, f)
+    base = solve.BaseParameters(np.arange(3), np.array([], dtype=int), np.zeros((3, 0)),
+                                ['p0', 'p1', 'p2'], [])
+    with pytest.raises(ExcitationError) as err:
+        solve.check_excitation(fit, base, 1e5)
+    assert set(err.value.value) == {'p0', 'p2'}
+    assert 'excites too little' in str(err.value)
+    solve.check_excitation(fit, base, 1e9)  # accepted with a looser bound
+
+
+def test_consistent_fit_keeps_a_point_mass_physical_and_the_unseen_at_the_prior():
+    # one body: mass m (index 0) and first moment h (index 1) on a line; P = [[s, h], [h, m]]
+    # with the second moment s (index 2) unseen by the data; prior s = 1
+    names = ['x_mass', 'first_moment', 'inertia', 'other']
+    basis = np.zeros((4, 2, 2))
+    basis[0, 1, 1] = 1.0
+    basis[1, 0, 1] = basis[1, 1, 0] = 1.0
+    basis[2, 0, 0] = 1.0
+    body = Body('bar', np.zeros((2, 2)), basis, tuple(names[:3]))
+    rng = np.random.default_rng(3)
+    W = rng.normal(size=(500, 4))
+    W[:, 2] = 0.0
+    truth = np.array([1.0, 3.0, 9.0, 0.5])  # h^2 = 9 = m s: on the boundary
+    y = W @ truth
+    prior = np.array([1.0, 0.0, 1.0, 0.0])
+    ls, *_ = np.linalg.lstsq(W, y, rcond=None)
+    assert ls[1] ** 2 > ls[0] * prior[2]  # least squares with the prior's s: not a body
+    fit = solve.consistent_fit(W, y, prior, [body], names, 3, tolerance=1e-9, margin=1e-6)
+    P = body.matrix(fit.theta)
+    assert np.linalg.eigvalsh(P)[0] >= 0.9e-6
+    # the constraint needs s >= h^2 / m: s moves off the prior only as far as it must
+    assert fit.theta[2] == pytest.approx(fit.theta[1] ** 2 / fit.theta[0], rel=1e-3)
+    # the fit may lose at most 1e-9 of the data's energy (and of the best residual, here 0)
+    # for the prior: no parameter moves by more than that energy over the data's weakest
+    # singular value
+    bound = np.sqrt(1e-9 * (y @ y)) / np.linalg.svd(W[:, [0, 1, 3]], compute_uv=False)[-1]
+    assert abs(fit.theta[3] - 0.5) < bound, (fit.theta, bound)
+    assert abs(fit.theta[0] - 1.0) < bound and abs(fit.theta[1] - 3.0) < bound
