@@ -121,85 +121,120 @@ def _kinematics(model: RobotModel, strokes, rates, t0: float, dt: float):
                               f'strokes{where}: {err}') from None
 
 
+@dataclass
+class _Plan:
+    """The sampling of one run: the recording's rate, the decimation step, the filters, their
+    pads (samples) and the samples trimmed at each end of a segment."""
+
+    rate_hz: float
+    step: int
+    sos_stroke: np.ndarray
+    sos_force: np.ndarray | None
+    pad_stroke: int
+    pad_force: int
+    trim: int
+
+    @property
+    def decimated_rate_hz(self) -> float:
+        return self.rate_hz / self.step
+
+
+def _plan(rate_hz: float, opt: Options) -> _Plan:
+    if rate_hz < 2.5 * opt.stroke_cutoff_hz:
+        raise RecordingError('sample rate', f'{rate_hz:.4g} Hz', f'too low for the stroke '
+                             f'filter at {opt.stroke_cutoff_hz:g} Hz (needs at least '
+                             f'{2.5 * opt.stroke_cutoff_hz:g} Hz)')
+    return _Plan(
+        rate_hz, max(1, int(round(rate_hz / opt.decimated_rate_hz))),
+        signals.lowpass_sos(opt.stroke_cutoff_hz, rate_hz, opt.filter_order),
+        (signals.lowpass_sos(opt.force_cutoff_hz, rate_hz, opt.filter_order)
+         if opt.force_cutoff_hz < rate_hz / 2 else None),
+        int(math.ceil(3 * rate_hz / opt.stroke_cutoff_hz)),
+        int(math.ceil(3 * rate_hz / opt.force_cutoff_hz)),
+        int(math.ceil(opt.trim_s * rate_hz)))
+
+
+def _segment_state(model: RobotModel, seg: signals.Segment, plan: _Plan):
+    """Steps 1-3 on one segment: filtered strokes, kinematics, accelerations."""
+    from ..dynamics import PlatformState
+
+    lam, rate, _ = seg.columns
+    lam_f = signals.zero_phase(plan.sos_stroke, lam, plan.pad_stroke)
+    rate_f = (signals.zero_phase(plan.sos_stroke, rate, plan.pad_stroke) if rate is not None
+              else signals.derivative(lam_f, seg.dt))
+    fk = _kinematics(model, lam_f, rate_f, float(seg.t[0]), seg.dt)
+    velocity = np.asarray(fk.velocity)
+    omega = np.asarray(fk.angular_velocity)
+    return PlatformState(np.asarray(fk.position), velocity,
+                         signals.derivative(velocity, seg.dt), np.asarray(fk.quaternion),
+                         omega, signals.derivative(omega, seg.dt))
+
+
+def _segment_rows(model: RobotModel, seg: signals.Segment, state, plan: _Plan, on_window):
+    """Steps 4-5 on one segment, a window at a time: (t, Y, f) of the kept samples."""
+    effort = seg.columns[2]
+    n = len(seg)
+    out_t, out_Y, out_f = [], [], []
+    names = None
+    for start, stop, keep0, keep1 in signals.windows(n, WINDOW, plan.pad_force):
+        Y, names = _regressor(model, state.slice(slice(start, stop)))
+        fw = effort[start:stop]
+        if plan.sos_force is not None:
+            Y = signals.zero_phase(plan.sos_force, Y, plan.pad_force)
+            fw = signals.zero_phase(plan.sos_force, fw, plan.pad_force)
+        lo = max(keep0, plan.trim)
+        hi = min(keep1, n - plan.trim)
+        first = lo + (-lo) % plan.step
+        if first < hi:
+            idx = np.arange(first, hi, plan.step)
+            out_t.append(seg.t[idx])
+            out_Y.append(Y[idx - start])
+            out_f.append(fw[idx - start])
+        on_window(keep1)
+    return out_t, out_Y, out_f, names
+
+
 def observations(rec: Recording, model: RobotModel, opt: Options = Options(),
                  progress: Progress | None = None) -> Observations:
     """The filtered, decimated observation equations of a recording (module docstring)."""
-    from ..dynamics import PlatformState
-
     opt.check()
+    shortest = max(opt.min_segment_s, 2 * opt.trim_s)
     segs, dt, notes = signals.uniform_segments(
-        rec.stamp_ns, [rec.stroke, rec.stroke_rate, rec.effort],
-        max(opt.min_segment_s, 2 * opt.trim_s), what=f'{rec.source} header.stamp')
+        rec.stamp_ns, [rec.stroke, rec.stroke_rate, rec.effort], shortest,
+        what=f'{rec.source} header.stamp')
     notes = list(rec.notes) + notes
     if not segs:
         raise RecordingError(rec.source, f'{len(rec)} samples', f'too few samples: no stretch '
-                             f'of the recording lasts {max(opt.min_segment_s, 2 * opt.trim_s):g}'
-                             ' s without a gap')
-    fs = 1.0 / dt
-    if fs < 2.5 * opt.stroke_cutoff_hz:
-        raise RecordingError('sample rate', f'{fs:.4g} Hz', f'too low for the stroke filter at '
-                             f'{opt.stroke_cutoff_hz:g} Hz (needs at least '
-                             f'{2.5 * opt.stroke_cutoff_hz:g} Hz)')
-    step = max(1, int(round(fs / opt.decimated_rate_hz)))
-    dec_rate = fs / step
-    sos_q = signals.lowpass_sos(opt.stroke_cutoff_hz, fs, opt.filter_order)
-    sos_f = (signals.lowpass_sos(opt.force_cutoff_hz, fs, opt.filter_order)
-             if opt.force_cutoff_hz < fs / 2 else None)
-    pad_q = int(math.ceil(3 * fs / opt.stroke_cutoff_hz))
-    pad_f = int(math.ceil(3 * fs / opt.force_cutoff_hz))
-    trim = int(math.ceil(opt.trim_s * fs))
+                             f'of the recording lasts {shortest:g} s without a gap')
+    plan = _plan(1.0 / dt, opt)
     total = sum(len(s) for s in segs)
     done = 0
-    parts_t, parts_Y, parts_f = [], [], []
+    rows: list[list] = [[], [], []]
     names = None
     for seg in segs:
-        lam, rate, effort = seg.columns
-        n = len(seg)
-        lam_f = signals.zero_phase(sos_q, lam, pad_q)
-        rate_f = (signals.zero_phase(sos_q, rate, pad_q) if rate is not None
-                  else signals.derivative(lam_f, seg.dt))
         if progress:
             progress('kinematics', done, total)
-        fk = _kinematics(model, lam_f, rate_f, float(seg.t[0]), seg.dt)
-        acc = signals.derivative(fk.velocity, seg.dt)
-        eps = signals.derivative(fk.angular_velocity, seg.dt)
-        state = PlatformState(np.asarray(fk.position), np.asarray(fk.velocity), acc,
-                              np.asarray(fk.quaternion), np.asarray(fk.angular_velocity), eps)
-        for start, stop, keep0, keep1 in signals.windows(n, WINDOW, pad_f):
-            Y, names = _regressor(model, state.slice(slice(start, stop)))
-            fw = effort[start:stop]
-            if sos_f is not None:
-                Y = signals.zero_phase(sos_f, Y, pad_f)
-                fw = signals.zero_phase(sos_f, fw, pad_f)
-            lo = max(keep0, trim)
-            hi = min(keep1, n - trim)
-            first = lo + (-lo) % step
-            if first < hi:
-                idx = np.arange(first, hi, step)
-                parts_t.append(seg.t[idx])
-                parts_Y.append(Y[idx - start])
-                parts_f.append(fw[idx - start])
+        state = _segment_state(model, seg, plan)
+
+        def on_window(k, base=done):
             if progress:
-                progress('regressor', done + keep1, total)
-        done += n
-    if progress:
-        progress('regressor', total, total)
-    p = len(names)
-    t = np.concatenate(parts_t) if parts_t else np.empty(0)
-    need = MIN_ROWS_PER_PARAMETER * p
+                progress('regressor', base + k, total)
+        t, Y, f, names = _segment_rows(model, seg, state, plan, on_window)
+        for acc, part in zip(rows, (t, Y, f)):
+            acc.extend(part)
+        done += len(seg)
+    t = np.concatenate(rows[0]) if rows[0] else np.empty(0)
+    need = MIN_ROWS_PER_PARAMETER * len(names)
     if len(t) < need:
         raise RecordingError(rec.source, f'{len(rec)} samples', f'too few samples: '
                              f'{len(t)} remain after filtering and decimation to '
-                             f'{dec_rate:.4g} Hz; identification needs at least {need} '
-                             f'({need / dec_rate:.3g} s)')
-    if sos_f is not None:
-        bw = signals.noise_bandwidth(sos_f, fs)
-        frac = min(1.0, 2.0 * bw / dec_rate)
-    else:
-        frac = 1.0
-    return Observations(t, np.concatenate(parts_Y), np.concatenate(parts_f), names, fs,
-                        dec_rate, frac, total, float(sum(s.t[-1] - s.t[0] for s in segs)),
-                        notes)
+                             f'{plan.decimated_rate_hz:.4g} Hz; identification needs at '
+                             f'least {need} ({need / plan.decimated_rate_hz:.3g} s)')
+    frac = (min(1.0, 2.0 * signals.noise_bandwidth(plan.sos_force, plan.rate_hz)
+                / plan.decimated_rate_hz) if plan.sos_force is not None else 1.0)
+    return Observations(t, np.concatenate(rows[1]), np.concatenate(rows[2]), names,
+                        plan.rate_hz, plan.decimated_rate_hz, frac, total,
+                        float(sum(s.t[-1] - s.t[0] for s in segs)), notes)
 
 
 @dataclass
