@@ -1,11 +1,11 @@
 """The inertial parameters as bodies: the params file's values <-> the regressor's vector, and
 each body's pseudo-inertia matrix as an affine function of that vector.
 
-The regressor's parameters (:func:`..dynamics.inverse_dynamics_regressor`) are the values of
-the params file where the file has them (masses, the leg bodies' inertia diagonals in the
-reading ``inertia.reference`` gives, the cross's diagonal, the upper platform's tensor about H
-as diagonal and products) and the upper platform's first moment m c about H, whose params-file
-form is the mass centre c = (m c) / m (``inertia.upper_platform_com``).
+The vector is the library's (:mod:`..dynamics.inertial`: masses, the leg bodies' inertia
+diagonals in the reading ``inertia.reference`` gives, the cross's diagonal, the upper
+platform's tensor about H as diagonal and products, and its first moment m c about H, whose
+params-file form is the mass centre c = (m c) / m, ``inertia.upper_platform_com``); the
+conversions both ways are the library's. This module adds the bodies.
 
 Pseudo-inertia (Wensing, Kim, Slotine 2017). A body of mass m, first moment h = m c and
 inertia tensor J about a point O has, about O, the 4 x 4 matrix
@@ -40,23 +40,8 @@ from .. import params as _params
 from ..model import RobotModel
 
 FIRST_MOMENT = 'upper_platform_first_moment'
-"""The regressor's name stem of the upper platform's first moment m c (kg m, platform
-frame): the only parameter that is not a params-file entry."""
-
-ARRAY_PARAMETERS = ('inertia.cross_diagonal', 'inertia.cylinder_diagonal',
-                    'inertia.piston_diagonal', 'inertia.upper_platform_diagonal',
-                    'inertia.upper_platform_products')
-SCALAR_PARAMETERS = ('inertia.cross_mass', 'inertia.cylinder_mass', 'inertia.piston_mass',
-                     'inertia.lower_platform_mass', 'inertia.upper_platform_mass')
-
-
-def split_name(name: str) -> tuple[str, int | None]:
-    """``'inertia.cylinder_diagonal[1]'`` -> (``'inertia.cylinder_diagonal'``, 1);
-    ``'inertia.piston_mass'`` -> (``'inertia.piston_mass'``, None)."""
-    base, sep, rest = name.partition('[')
-    if not sep:
-        return name, None
-    return base, int(rest.rstrip(']'))
+"""The name stem of the upper platform's first moment m c (kg m, platform frame) in the
+library's vector (:data:`..dynamics.inertial.PARAMETER_NAMES`)."""
 
 
 @dataclass(frozen=True)
@@ -99,44 +84,24 @@ class Parameterisation:
 
     @staticmethod
     def _expected() -> list[str]:
-        out = list(SCALAR_PARAMETERS)
-        for base in ARRAY_PARAMETERS:
-            out += [f'{base}[{i}]' for i in range(3)]
-        out += [f'{FIRST_MOMENT}[{i}]' for i in range(3)]
-        return out
+        from ..dynamics.inertial import PARAMETER_NAMES
+        return list(PARAMETER_NAMES)
 
     # -- values --------------------------------------------------------------------------
-    def theta(self, parameters: Mapping) -> np.ndarray:
-        """The vector of a (flat, validated) parameter set, e.g. ``model.parameters``."""
-        th = np.zeros(len(self.names))
-        m = float(parameters['inertia.upper_platform_mass'])
-        com = parameters.get('inertia.upper_platform_com', (0.0, 0.0, 0.0))
-        for n, i in self.index.items():
-            base, k = split_name(n)
-            if base == FIRST_MOMENT:
-                th[i] = m * float(com[k])
-            elif k is None:
-                th[i] = float(parameters[base])
-            else:
-                th[i] = float(parameters[base][k])
-        return th
+    def theta(self, model: RobotModel) -> np.ndarray:
+        """The vector of a model, in the order of :attr:`names`."""
+        from ..dynamics.inertial import PARAMETER_NAMES, parameter_vector
+        th = parameter_vector(model)
+        return np.array([th[PARAMETER_NAMES.index(n)] for n in self.names])
 
     def overrides(self, theta: np.ndarray) -> dict:
-        """The params-file entries of a vector: masses, diagonals, products and the upper
-        platform's mass centre c = (m c) / m (``inertia.upper_platform_com``; needs m > 0)."""
+        """The params-file entries (``inertia.*``) of a vector in the order of :attr:`names`:
+        the library's :func:`..dynamics.inertial.parameters_from_vector` in the prior's
+        reading of the leg inertias."""
+        from ..dynamics.inertial import PARAMETER_NAMES, parameters_from_vector
         th = np.asarray(theta, dtype=float)
-        out: dict = {n: float(th[self.index[n]]) for n in SCALAR_PARAMETERS}
-        for base in ARRAY_PARAMETERS:
-            out[base] = [float(th[self.index[f'{base}[{k}]']]) for k in range(3)]
-        m = out['inertia.upper_platform_mass']
-        h = [float(th[self.index[f'{FIRST_MOMENT}[{k}]']]) for k in range(3)]
-        if m <= 0.0:
-            if any(h):
-                raise ValueError('a first moment without mass has no mass centre')
-            out['inertia.upper_platform_com'] = [0.0, 0.0, 0.0]
-        else:
-            out['inertia.upper_platform_com'] = [x / m for x in h]
-        return out
+        full = np.array([th[self.index[n]] for n in PARAMETER_NAMES])
+        return parameters_from_vector(full, self.reference)
 
     # -- bodies --------------------------------------------------------------------------
     def _bodies(self, model: RobotModel) -> list[Body]:
@@ -212,22 +177,50 @@ class Parameterisation:
         return {b.name: b.min_eigenvalue(theta) for b in self.bodies}
 
 
-def params_document(parameters: Mapping, header: Sequence[str] = ()) -> str:
-    """A ROS 2 params file (``/**: ros__parameters:``, nested by the dotted names) of a flat
-    parameter set, values written so that they read back exactly (``repr`` of floats)."""
-    import yaml
+def yaml_scalar(value) -> str:
+    """One value as YAML that reads back (PyYAML's and ROS 2's parsers) as the same value:
+    floats with ``repr`` and a decimal point (``1e-06`` would read as a string), bools as
+    ``true`` / ``false``, strings quoted unless plain words, lists in flow style."""
+    import json
+    import re
 
-    tree: dict = {}
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(yaml_scalar(v) for v in value) + ']'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)
+        mant, sep, exp = text.partition('e')
+        if '.' not in mant:
+            mant += '.0'
+        return mant + (sep + exp if sep else '')
+    text = str(value)
+    if re.fullmatch(r'[A-Za-z_][A-Za-z0-9_]*', text) and text.lower() not in (
+            'true', 'false', 'yes', 'no', 'on', 'off', 'null', 'y', 'n'):
+        return text
+    return json.dumps(text)
+
+
+def params_document(parameters: Mapping, header: Sequence[str] = ()) -> str:
+    """A ROS 2 params file (``/**:`` / ``ros__parameters:``, nested by the dotted names, the
+    order of the declaration table) of a flat parameter set; every value reads back exactly
+    (:func:`yaml_scalar`). ``header`` lines become comments at the top."""
+    lines = [f'# {h}' if h else '#' for h in header] + ['/**:', '  ros__parameters:']
+    open_path: list[str] = []
     for name in _params.MODEL_PARAMETER_NAMES:
         if name not in parameters:
             continue
-        value = parameters[name]
-        node = tree
         parts = name.split('.')
-        for key in parts[:-1]:
-            node = node.setdefault(key, {})
-        node[parts[-1]] = list(value) if isinstance(value, (list, tuple)) else value
-    text = yaml.safe_dump({'/**': {'ros__parameters': tree}}, default_flow_style=None,
-                          sort_keys=False, width=99)
-    lines = [f'# {h}' if h else '#' for h in header]
-    return '\n'.join(lines + [text.rstrip('\n')]) + '\n'
+        common = 0
+        while (common < len(open_path) and common < len(parts) - 1
+               and open_path[common] == parts[common]):
+            common += 1
+        open_path = open_path[:common]
+        for key in parts[common:-1]:
+            lines.append('    ' + '  ' * len(open_path) + f'{key}:')
+            open_path.append(key)
+        lines.append('    ' + '  ' * len(open_path) + f'{parts[-1]}: '
+                     + yaml_scalar(parameters[name]))
+    return '\n'.join(lines) + '\n'

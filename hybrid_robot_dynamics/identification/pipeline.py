@@ -277,7 +277,7 @@ def fit(obs: Observations, prior: RobotModel, opt: Options = Options()) -> Ident
     (and so checked) by :func:`..model.build_model` on the prior's parameters."""
     par = Parameterisation(obs.names, prior)
     names = par.names
-    theta_prior = par.theta(prior.parameters)
+    theta_prior = par.theta(prior)
     A, _ = solve.stack(obs.Y, obs.f)
     base = solve.base_parameters(A, names)
     # Y theta = Y_I theta_I + Y_D theta_D = Y_I (theta_I + beta theta_D): Y_I is the base
