@@ -44,16 +44,9 @@ NOISE = 0.01
 
 
 def true_robot():
-    """The robot the bag is recorded on (differs from the paper's; see the docstring)."""
+    """The prior (the paper's robot) and the robot the bag is recorded on."""
     prior = default_model()
-    robot = prior.with_overrides({
-        'inertia.cross_mass': 0.2, 'inertia.cross_diagonal': [0.001, 0.001, 0.002],
-        'inertia.cylinder_mass': 1.3, 'inertia.cylinder_diagonal': [0.013, 0.42, 0.42],
-        'inertia.piston_mass': 0.55, 'inertia.piston_diagonal': [0.24, 0.24, 0.007],
-        'inertia.lower_platform_mass': 6.5, 'inertia.upper_platform_mass': 4.0,
-        'inertia.upper_platform_diagonal': [0.78, 0.7, 1.45]})
-    return prior, synthetic.payload_model(robot, 1.5, [0.03, -0.02, 0.05],
-                                          [0.004, 0.004, 0.006])
+    return prior, synthetic.varied_robot(prior)
 
 
 def other_motions(h: float):

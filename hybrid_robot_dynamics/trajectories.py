@@ -254,21 +254,15 @@ def _largest_scale(model: RobotModel, s: Excitation, shape: np.ndarray, t: np.nd
 
 
 def excitation_condition(model: RobotModel, state: PlatformState) -> float:
-    """The condition number of the base regressor of a motion: the regressor's rows of each
-    actuator divided by the model's RMS force of that actuator on the motion, the base
-    columns (:func:`.dynamics.base_parameters`) scaled to unit length."""
-    from .dynamics import base_parameters, inverse_dynamics_regressor
-    reg = inverse_dynamics_regressor(model, state)
-    Y = np.asarray(reg.matrix)
-    f = np.einsum('nkp,p->nk', Y, np.asarray(reg.theta))
-    w = np.sqrt(np.mean(f * f, axis=0))
-    w = np.where(w > 0, w, 1.0)
-    A = (Y / w[None, :, None]).reshape(-1, Y.shape[-1])
-    base = base_parameters(A)
-    B = A[:, base.independent]
-    B = B / np.linalg.norm(B, axis=0)
-    sv = np.linalg.svd(B, compute_uv=False)
-    return float(sv[0] / sv[-1])
+    """The condition number of the base regressor of a motion
+    (:func:`.dynamics.base_parameters`: unit columns), each actuator's rows divided by the
+    model's RMS force of that actuator on the motion (as a noise level proportional to each
+    actuator's force would weight them)."""
+    from .dynamics import base_parameters, inverse_dynamics_regressor, parameter_vector
+    Y = inverse_dynamics_regressor(model, state).force
+    f = Y @ parameter_vector(model)
+    rms = np.sqrt(np.mean(f * f, axis=0))
+    return float(base_parameters(Y, weights=1.0 / np.where(rms > 0, rms, 1.0)).condition)
 
 
 def design_excitation(model: RobotModel, settings: Excitation = Excitation()

@@ -1,8 +1,7 @@
-"""The estimators on linear problems whose answers are known: base parameters of a regressor
-with built-in dependencies and a dead column; the standard deviations of weighted least
-squares against the scatter of repeated fits (white and low-pass filtered noise); the
-excitation check naming the weak parameters; the semidefinite fit keeping a body physical
-and leaving unseen directions at the prior."""
+"""The estimators on linear problems whose answers are known: the standard deviations of
+weighted least squares against the scatter of repeated fits (white and low-pass filtered
+noise); the excitation check naming the weak parameters; the semidefinite fit keeping a body
+physical and leaving unseen directions at the prior."""
 
 import numpy as np
 import pytest
@@ -10,31 +9,6 @@ import pytest
 from hybrid_robot_dynamics.identification import signals, solve
 from hybrid_robot_dynamics.identification.errors import ExcitationError
 from hybrid_robot_dynamics.identification.inertial import Body
-
-NAMES = ['a_mass', 'b', 'c', 'd', 'e_mass']
-
-
-def _regressor(m, rng):
-    """(m, 6, 5): column c = b + 0.25 a (a dependency), column d zero (no effect)."""
-    Y = rng.normal(size=(m, 6, 5))
-    Y[:, :, 2] = Y[:, :, 1] + 0.25 * Y[:, :, 0]
-    Y[:, :, 3] = 0.0
-    return Y
-
-
-def test_base_parameters_find_the_dependency_and_the_dead_column():
-    rng = np.random.default_rng(0)
-    Y = _regressor(200, rng)
-    base = solve.base_parameters(Y.reshape(-1, 5), NAMES)
-    assert base.rank == 3
-    assert base.unseen == ['d']
-    theta = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
-    # Y theta = Y_I theta_base
-    np.testing.assert_allclose(Y[:, :, base.independent] @ base.values(theta), Y @ theta,
-                               rtol=1e-12, atol=1e-12)
-    # which of a, b, c the pivoting keeps is its choice; the combinations follow from it
-    assert sorted(base.names) == ['a_mass - 0.25 b', 'c + b', 'e_mass'], base.names
-
 
 def test_standard_deviations_match_the_scatter_of_repeated_fits():
     rng = np.random.default_rng(1)
@@ -70,13 +44,12 @@ def test_excitation_check_names_the_weak_combination():
     Y[:, :, 2] = Y[:, :, 0] + 1e-7 * rng.normal(size=(300, 6))
     f = Y @ np.array([1.0, 2.0, 3.0]) + 0.01 * rng.normal(size=(300, 6))
     fit = solve.weighted_least_squares(Y, f)
-    base = solve.BaseParameters(np.arange(3), np.array([], dtype=int), np.zeros((3, 0)),
-                                ['p0', 'p1', 'p2'], [])
+    names = ['p0', 'p1', 'p2']
     with pytest.raises(ExcitationError) as err:
-        solve.check_excitation(fit, base, 1e5)
-    assert set(err.value.value) == {'p0', 'p2'}
+        solve.check_excitation(fit, names, 1e5)
+    assert 'made of p0, p2;' in str(err.value) or 'made of p2, p0;' in str(err.value)
     assert 'excites too little' in str(err.value)
-    solve.check_excitation(fit, base, 1e9)  # accepted with a looser bound
+    solve.check_excitation(fit, names, 1e9)  # accepted with a looser bound
 
 
 def test_consistent_fit_keeps_a_point_mass_physical_and_the_unseen_at_the_prior():

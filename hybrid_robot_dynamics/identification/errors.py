@@ -19,8 +19,8 @@ class RecordingError(IdentificationError):
 
 
 class ExcitationError(IdentificationError):
-    """The motion does not excite every identifiable parameter: ``value`` lists the
-    parameters (or their combinations) the data cannot determine."""
+    """The motion does not excite every identifiable parameter: the message names the base
+    parameters (or combinations) the data cannot determine."""
 
 
 class KinematicsError(IdentificationError):

@@ -106,7 +106,7 @@ class Observations:
 def _regressor(model: RobotModel, state):
     from ..dynamics import inverse_dynamics_regressor
     reg = inverse_dynamics_regressor(model, state)
-    return np.asarray(reg.matrix), tuple(reg.names)
+    return reg.force, tuple(reg.names)
 
 
 def _kinematics(model: RobotModel, strokes, rates, t0: float, dt: float):
@@ -194,10 +194,25 @@ def _segment_rows(model: RobotModel, seg: signals.Segment, state, plan: _Plan, o
     return out_t, out_Y, out_f, names
 
 
+def check_strokes(rec: Recording, model: RobotModel) -> None:
+    """:class:`KinematicsError` for the first recorded stroke outside its cylinder
+    (-l1 .. l2 - l1): no pose has it, and a filter would only smear it over its
+    neighbours."""
+    lo, hi = model.stroke_min, model.stroke_max
+    bad = (rec.stroke < lo) | (rec.stroke > hi)
+    if bad.any():
+        i, k = np.argwhere(bad)[0]
+        raise KinematicsError(f'{rec.source}.position', float(rec.stroke[i, k]),
+                              f'actuator_{LEG_NAMES[k]} outside its cylinder ({lo:.6g} .. '
+                              f'{hi:.6g} m); {int(bad.any(axis=1).sum())} sample(s) in all',
+                              sample=int(i), leg=LEG_NAMES[k])
+
+
 def observations(rec: Recording, model: RobotModel, opt: Options = Options(),
                  progress: Progress | None = None) -> Observations:
     """The filtered, decimated observation equations of a recording (module docstring)."""
     opt.check()
+    check_strokes(rec, model)
     shortest = max(opt.min_segment_s, 2 * opt.trim_s)
     segs, dt, notes = signals.uniform_segments(
         rec.stamp_ns, [rec.stroke, rec.stroke_rate, rec.effort], shortest,
@@ -245,7 +260,8 @@ class Identification:
     replaced); ``parameters``: its params-file entries that changed (``{name: value}``);
     ``theta`` (p,) its regressor vector, ``theta_prior``, ``theta_least_squares`` (the
     least-squares solution that keeps the prior in the directions the data cannot see);
-    ``base``: :class:`~.solve.BaseParameters`; ``least_squares``: :class:`~.solve.LeastSquares`;
+    ``base``: the library's :class:`~..dynamics.BaseParameters`; ``least_squares``:
+    :class:`~.solve.LeastSquares`;
     ``consistent``: :class:`~.solve.ConsistentFit`; ``least_squares_eigenvalues``: the bodies'
     smallest pseudo-inertia eigenvalues of the least-squares vector; ``residuals``: relative
     RMS force errors per actuator on the observations, ``{'identified' | 'least_squares' |
@@ -256,13 +272,23 @@ class Identification:
     theta: np.ndarray
     theta_prior: np.ndarray
     theta_least_squares: np.ndarray
-    base: solve.BaseParameters
+    base: object
     least_squares: solve.LeastSquares
     consistent: solve.ConsistentFit
     least_squares_eigenvalues: dict
     residuals: dict
     predicted: dict
     names: tuple
+
+
+def base_terms(base, i: int, names) -> dict[str, float]:
+    """Base parameter ``i`` of the library's :class:`~..dynamics.BaseParameters` as
+    ``{parameter: coefficient}``."""
+    out = {names[base.independent[i]]: 1.0}
+    for j, d in enumerate(base.dependent):
+        if base.K[i, j] != 0.0:
+            out[names[d]] = float(base.K[i, j])
+    return out
 
 
 def relative_rms(f: np.ndarray, predicted: np.ndarray) -> np.ndarray:
@@ -272,19 +298,41 @@ def relative_rms(f: np.ndarray, predicted: np.ndarray) -> np.ndarray:
     return err / np.maximum(ref, 1e-300)
 
 
+STRUCTURE_SAMPLES = 200
+"""Random states on which the structure of the base parameters is found."""
+
+
+def structural_base(model: RobotModel, names) -> object:
+    """The base parameters of the model's structure (:func:`..dynamics.base_parameters` of
+    the regressor on random states near home: every velocity and acceleration present), so
+    that a recording that excites less than the model allows is caught, not taken as a
+    smaller structure."""
+    from ..dynamics import base_parameters, inverse_dynamics_regressor
+    from ..trajectories import state_from_task
+
+    rng = np.random.default_rng(0)
+    n = STRUCTURE_SAMPLES
+    x = np.zeros((n, 6))
+    x[:, 2] = model.h
+    x += rng.uniform(-1, 1, (n, 6)) * [0.03, 0.03, 0.03, 0.1, 0.1, 0.1]
+    st = state_from_task(x, rng.normal(size=(n, 6)) * [0.2, 0.2, 0.2, 0.5, 0.5, 0.5],
+                         rng.normal(size=(n, 6)) * [1, 1, 1, 3, 3, 3.0])
+    reg = inverse_dynamics_regressor(model, st)
+    return base_parameters(reg.force, tuple(names))
+
+
 def fit(obs: Observations, prior: RobotModel, opt: Options = Options()) -> Identification:
     """The estimates from the observations (module docstring); the identified model is built
     (and so checked) by :func:`..model.build_model` on the prior's parameters."""
     par = Parameterisation(obs.names, prior)
     names = par.names
     theta_prior = par.theta(prior)
-    A, _ = solve.stack(obs.Y, obs.f)
-    base = solve.base_parameters(A, names)
-    # Y theta = Y_I theta_I + Y_D theta_D = Y_I (theta_I + beta theta_D): Y_I is the base
+    base = structural_base(prior, names)
+    # Y theta = Y_I theta_I + Y_D theta_D = Y_I (theta_I + K theta_D): Y_I is the base
     # regressor of the base parameters
-    Yb = obs.Y[:, :, base.independent]
+    Yb = base.base_regressor(obs.Y)
     ls = solve.weighted_least_squares(Yb, obs.f, obs.independent_fraction)
-    solve.check_excitation(ls, base, opt.max_condition)
+    solve.check_excitation(ls, base.names, opt.max_condition)
     W, y = solve.stack(obs.Y, obs.f, ls.weights)
     # least squares that keeps the prior where the data see nothing (minimum norm, scaled)
     S = solve.parameter_scales(names, theta_prior)

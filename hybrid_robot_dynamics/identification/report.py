@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..model import LEG_NAMES
-from .pipeline import Identification, Observations, Options
+from .pipeline import Identification, Observations, Options, base_terms
 
 
 def _num(x: float) -> float | None:
@@ -27,13 +27,13 @@ def report_document(obs: Observations, ident: Identification, opt: Options, *, b
     actuator of the identified, least-squares and prior parameters on the data, the
     parameters written and every body's smallest pseudo-inertia eigenvalue."""
     ls = ident.least_squares
-    prior_base = ident.base.values(ident.theta_prior)
-    ident_base = ident.base.values(ident.theta)
+    prior_base = ident.base.base(ident.theta_prior)
+    ident_base = ident.base.base(ident.theta)
     base = []
     for i, name in enumerate(ident.base.names):
         base.append({
             'name': name,
-            'terms': ident.base.terms(i, ident.names),
+            'terms': base_terms(ident.base, i, ident.names),
             'least_squares': _num(ls.theta_base[i]),
             'identified': _num(ident_base[i]),
             'prior': _num(prior_base[i]),
@@ -57,7 +57,7 @@ def report_document(obs: Observations, ident: Identification, opt: Options, *, b
         'parameters': len(ident.names),
         'rank': ident.base.rank,
         'condition_number': _num(ls.condition),
-        'not_seen': list(ident.base.unseen),
+        'not_seen': [ident.names[j] for j in ident.base.unidentifiable],
         'noise_std_N': _legs(ls.weights),
         'base_parameters': base,
         'relative_rms_residual_percent': {

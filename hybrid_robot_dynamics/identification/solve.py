@@ -7,10 +7,9 @@ samples of the six actuators, ``f = Y theta``.
 * **Weights** (Gautier's IDIM-WLS): an ordinary least-squares fit first; each actuator's rows
   are then divided by the standard deviation of its residual, so every actuator counts by its
   own noise level (A-C push tens of newtons, D-F a few).
-* **Base parameters**: the columns of the weighted regressor, each scaled to unit length, by
-  QR with column pivoting; ``rank`` columns are independent (``|R_ii| > RANK_TOLERANCE
-  |R_00|``), each other column is a combination of them (or zero), so the data determine only
-  ``theta_base = theta_I + beta theta_D``.
+* **Base parameters** (the library's :func:`..dynamics.base_parameters`: QR with column
+  pivoting on unit columns): the data determine only ``theta_base = theta_I + K theta_D``;
+  the base regressor is ``Y_I``.
 * **Standard deviations** of the base parameters: ``s^2 (W_b^T W_b)^-1`` with ``s^2`` the
   weighted residual variance, the residual count taken as the independent samples the
   zero-phase filter leaves (its noise bandwidth), not the decimated rows.
@@ -32,82 +31,6 @@ import numpy as np
 
 from .errors import ExcitationError, SolverError
 from .inertial import Body
-
-RANK_TOLERANCE = 1e-9
-"""A column whose pivoted |R_ii| (unit columns) is below this fraction of |R_00| depends on
-the columns before it."""
-ZERO_COLUMN = 1e-12
-"""A column whose norm is below this fraction of the largest column's has no effect."""
-
-
-@dataclass
-class BaseParameters:
-    """``independent`` (r,) and ``dependent`` (p - r,) column indices; ``beta`` (r, p - r):
-    ``theta_base = theta[independent] + beta @ theta[dependent]``; ``names`` (r,) texts of the
-    combinations; ``unseen`` the names of columns with no effect at all."""
-
-    independent: np.ndarray
-    dependent: np.ndarray
-    beta: np.ndarray
-    names: list[str]
-    unseen: list[str]
-
-    @property
-    def rank(self) -> int:
-        return len(self.independent)
-
-    def values(self, theta: np.ndarray) -> np.ndarray:
-        th = np.asarray(theta, dtype=float)
-        return th[self.independent] + self.beta @ th[self.dependent]
-
-    def terms(self, i: int, names: Sequence[str]) -> dict[str, float]:
-        """The combination of base parameter ``i`` as ``{parameter: coefficient}``."""
-        out = {names[int(self.independent[i])]: 1.0}
-        for j, d in enumerate(self.dependent):
-            if self.beta[i, j] != 0.0:
-                out[names[int(d)]] = float(self.beta[i, j])
-        return out
-
-
-def base_parameters(W: np.ndarray, names: Sequence[str]) -> BaseParameters:
-    """The base parameters of a stacked regressor ``W`` (rows, p) by QR with column pivoting
-    on unit columns (see the module docstring)."""
-    from scipy.linalg import qr
-
-    W = np.asarray(W, dtype=float)
-    norms = np.linalg.norm(W, axis=0)
-    seen = norms > ZERO_COLUMN * max(norms.max(), 1e-300)
-    cols = np.flatnonzero(seen)
-    Wn = W[:, cols] / norms[cols]
-    _, R, perm = qr(Wn, mode='economic', pivoting=True)
-    d = np.abs(np.diag(R))
-    rank = int(np.sum(d > RANK_TOLERANCE * d[0])) if len(d) else 0
-    indep = np.sort(cols[perm[:rank]])
-    dep = np.array(sorted(set(range(W.shape[1])) - set(indep.tolist())), dtype=int)
-    if len(dep):
-        beta, *_ = np.linalg.lstsq(W[:, indep], W[:, dep], rcond=None)
-        # coefficients are geometry (lengths, their squares) or exact zeros: drop round-off
-        scale = np.abs(beta).max(initial=0.0)
-        beta[np.abs(beta) < 1e-9 * max(scale, 1.0)] = 0.0
-    else:
-        beta = np.zeros((rank, 0))
-    base = BaseParameters(indep, dep, beta, [], [names[i] for i in np.flatnonzero(~seen)])
-    base.names = [combination_text(base.terms(i, names)) for i in range(rank)]
-    return base
-
-
-def combination_text(terms: dict[str, float]) -> str:
-    """``a + 0.25 b - c``: a combination of parameters as text."""
-    out = ''
-    for k, (name, c) in enumerate(terms.items()):
-        unit = abs(abs(c) - 1.0) < 1e-9
-        if k == 0:
-            out = name if unit and c > 0 else f'{c:.6g} {name}'
-            continue
-        sign = '-' if c < 0 else '+'
-        out += f' {sign} {name}' if unit else f' {sign} {abs(c):.6g} {name}'
-    return out
-
 
 def stack(Y: np.ndarray, f: np.ndarray, weights: np.ndarray | None = None
           ) -> tuple[np.ndarray, np.ndarray]:
@@ -155,26 +78,30 @@ def weighted_least_squares(Yb: np.ndarray, f: np.ndarray, independent_fraction: 
     sigma = np.maximum(sigma, floor)
     Aw, yw = stack(Yb, f, sigma)
     norms = np.linalg.norm(Aw, axis=0)
+    norms = np.where(norms > 0.0, norms, 1.0)  # a column the motion leaves at zero
     U, s, Vt = np.linalg.svd(Aw / norms, full_matrices=False)
-    theta = (Vt.T @ ((U.T @ yw) / s)) / norms
+    live = s > s[0] * 1e-14 if s[0] > 0 else np.zeros(len(s), dtype=bool)
+    inv = np.where(live, 1.0 / np.where(live, s, 1.0), 0.0)
+    theta = (Vt.T @ ((U.T @ yw) * inv)) / norms
     rw = yw - Aw @ theta
     n_eff = max(len(yw) * min(1.0, independent_fraction), r + 1.0)
     # correlated residuals: n rows carry n_eff independent samples; cov = s2 (A^T A)^-1 with
     # s2 = |rw|^2 / (n_eff - r) (the residual variance times the correlation length n / n_eff)
     s2 = float(rw @ rw) / (n_eff - r)
     # cov = s2 (Aw^T Aw)^-1 = s2 (V S^-2 V^T) / (norms norms^T)
-    cov_diag = s2 * np.sum((Vt.T / s) ** 2, axis=1) / norms ** 2
-    std = np.sqrt(cov_diag)
     with np.errstate(divide='ignore', invalid='ignore'):
+        cov_diag = s2 * np.sum((Vt.T / s) ** 2, axis=1) / norms ** 2
+        std = np.sqrt(cov_diag)
         rel = np.where(theta != 0.0, std / np.abs(theta), np.inf)
-    return LeastSquares(theta, sigma, std, rel, float(s[0] / s[-1]), s, Vt.T)
+        cond = float(s[0] / s[-1]) if s[-1] > 0 else np.inf
+    return LeastSquares(theta, sigma, std, rel, cond, s, Vt.T)
 
 
-def check_excitation(fit: LeastSquares, base: BaseParameters, max_condition: float) -> None:
+def check_excitation(fit: LeastSquares, names: Sequence[str], max_condition: float) -> None:
     """:class:`ExcitationError` when the weighted base regressor's condition number exceeds
-    ``max_condition``, naming the base parameters of its weakest directions."""
+    ``max_condition``, naming the base parameters (``names``) of its weakest directions."""
     s = fit.singular_values
-    weak = np.flatnonzero(s < s[0] / max_condition)
+    weak = np.flatnonzero(~(s >= s[0] / max_condition))
     if not len(weak):
         return
     named = []
@@ -183,13 +110,14 @@ def check_excitation(fit: LeastSquares, base: BaseParameters, max_condition: flo
         for i in np.argsort(-v):
             if v[i] < 0.25 * v.max():
                 break
-            if base.names[i] not in named:
-                named.append(base.names[i])
-    raise ExcitationError('excitation', named, f'the motion excites too little: the '
-                          f'condition number of the weighted base regressor is '
-                          f'{fit.condition:.3g} (at most {max_condition:.3g}); the data '
-                          f'cannot determine {len(weak)} direction(s), made of these base '
-                          'parameters; record a richer motion (scenario excitation)')
+            if names[i] not in named:
+                named.append(names[i])
+    cond = 'infinite' if fit.condition > 1e30 else f'{fit.condition:.3g}'
+    raise ExcitationError('excitation', None, f'the motion excites too little: the '
+                          f'condition number of the weighted base regressor is {cond} (at '
+                          f'most {max_condition:.3g}); the data cannot determine '
+                          f'{len(weak)} direction(s) made of ' + ', '.join(named)
+                          + '; record a richer motion (scenario excitation)')
 
 
 @dataclass

@@ -39,6 +39,27 @@ def payload_model(model: RobotModel, mass: float, com: Sequence[float],
         'inertia.upper_platform_products': [J[0, 1], J[0, 2], J[1, 2]]})
 
 
+def varied_robot(prior: RobotModel) -> RobotModel:
+    """A robot unlike ``prior``: every mass and inertia changed by 10 to 50 % (the cross
+    given a mass), and a 1.5 kg payload on the upper platform with its mass centre 3, -2 and
+    5 cm off H. The robot of the tests and the bench."""
+    p = prior.parameters
+
+    def scaled(name, factors):
+        return [v * f for v, f in zip(p[name], factors)]
+    robot = prior.with_overrides({
+        'inertia.cross_mass': 0.2, 'inertia.cross_diagonal': [0.001, 0.001, 0.002],
+        'inertia.cylinder_mass': 1.3 * p['inertia.cylinder_mass'],
+        'inertia.cylinder_diagonal': scaled('inertia.cylinder_diagonal', (1.3, 1.3, 1.3)),
+        'inertia.piston_mass': 0.7 * p['inertia.piston_mass'],
+        'inertia.piston_diagonal': scaled('inertia.piston_diagonal', (0.75, 0.75, 0.7)),
+        'inertia.lower_platform_mass': 1.3 * p['inertia.lower_platform_mass'],
+        'inertia.upper_platform_mass': 0.8 * p['inertia.upper_platform_mass'],
+        'inertia.upper_platform_diagonal': scaled('inertia.upper_platform_diagonal',
+                                                  (1.3, 1.15, 1.2))})
+    return payload_model(robot, 1.5, [0.03, -0.02, 0.05], [0.004, 0.004, 0.006])
+
+
 def noisy(force: np.ndarray, fraction: float, seed: int) -> np.ndarray:
     """``force`` (N, 6) plus white Gaussian noise whose standard deviation is ``fraction``
     of each actuator's peak |force| (deterministic for a seed)."""
