@@ -18,15 +18,16 @@ inequality of the central principal moments. P is linear in (m, h, J). For this 
 
 * cross (each leg): a point mass m1 at S1 with J1 about S1 in [e_h, n, z]: h = 0;
 * cylinder: J2 diagonal in [u, n, u x n]; its mass centre is fixed at S1 + (l2 / 2) u,
-  h = m2 (l2 / 2, 0, 0); J2 about S1 (``joint``) or central (``com``: then P is built about
-  the mass centre, h = 0; P's semidefiniteness does not depend on the point);
+  h = m2 (l2 / 2, 0, 0) about S1; J2 is about S1 (``joint``) or central (``com``, shifted
+  to S1 first: linear in (m2, J2) too);
 * piston: J3 diagonal in [n, u x n, u], mass centre S3 + (l3 / 2) u, h = m3 (0, 0, l3 / 2)
-  about S3 (``joint``) or central (``com``);
+  about S3, J3 about S3 (``joint``) or central (``com``);
 * lower platform: only its mass appears (it does not rotate): m >= 0;
 * upper platform: m, h = m c in the platform frame, J about H (diagonal and products).
 
-Each P is scaled by the body's length L (``T P T``, T = diag(1/L, 1/L, 1/L, 1)), so all its
-entries are in kg; a margin on that matrix is then a mass.
+The matrices are the library's (:func:`..dynamics.inertial.pseudo_inertias`); each is scaled
+here by the body's length L (``T P T``, T = diag(1/L, 1/L, 1/L, 1)), so all its entries are
+in kg and a margin on it is a mass.
 """
 
 from __future__ import annotations
@@ -60,12 +61,6 @@ class Body:
 
     def min_eigenvalue(self, theta: np.ndarray) -> float:
         return float(np.linalg.eigvalsh(self.matrix(theta))[0])
-
-
-def _sigma_of_diagonal(d: Sequence[float]) -> np.ndarray:
-    """S = tr(J)/2 I - J for J = diag(d)."""
-    d = np.asarray(d, dtype=float)
-    return np.diag(0.5 * d.sum() - d)
 
 
 class Parameterisation:
@@ -105,70 +100,29 @@ class Parameterisation:
 
     # -- bodies --------------------------------------------------------------------------
     def _bodies(self, model: RobotModel) -> list[Body]:
+        """The library's pseudo-inertia matrices (:func:`..dynamics.inertial.pseudo_inertias`,
+        linear in theta) as affine maps of this vector, scaled by each body's length; the
+        lower platform's as its mass alone (1 x 1: only its mass enters the dynamics)."""
+        from ..dynamics.inertial import PARAMETER_NAMES, pseudo_inertias
+
         p = len(self.names)
-        ref = self.reference
-
-        def body(name, size, terms, length):
-            """terms: [(parameter, 4x4 or 1x1 coefficient)] of P unscaled."""
-            basis = np.zeros((p, size, size))
-            T = np.diag([1.0 / length] * 3 + [1.0]) if size == 4 else np.eye(1)
-            used = []
-            for pname, coef in terms:
-                basis[self.index[pname]] += T @ coef @ T
-                used.append(pname)
-            return Body(name, np.zeros((size, size)), basis, tuple(dict.fromkeys(used)))
-
-        def unit(i, j=None):
-            E = np.zeros((4, 4))
-            if j is None:
-                E[i, i] = 1.0
-            else:
-                E[i, j] = E[j, i] = 1.0
-            return E
-
-        def diag_terms(base, order):
-            """Terms of S for a diagonal tensor whose entries ``base[k]`` are about the
-            body's axes ``order[k]`` (0, 1, 2 = x, y, z of the body frame used for P)."""
-            out = []
-            for k, axis in enumerate(order):
-                d = [0.0, 0.0, 0.0]
-                d[axis] = 1.0
-                E = np.zeros((4, 4))
-                E[:3, :3] = _sigma_of_diagonal(d)
-                out.append((f'{base}[{k}]', E))
-            return out
-
+        lengths = {'cross': model.r, 'cylinder': model.l2, 'piston': model.l3,
+                   'upper_platform': model.r}
+        columns = []
+        for n in self.names:
+            e = np.zeros(len(PARAMETER_NAMES))
+            e[PARAMETER_NAMES.index(n)] = 1.0
+            columns.append(pseudo_inertias(e, self.reference, model.l2, model.l3))
         bodies = []
-        # cross: a point mass at S1 (h = 0), J1 about S1 in [e_h, n, z]
-        bodies.append(body('cross', 4, [('inertia.cross_mass', unit(3))]
-                           + diag_terms('inertia.cross_diagonal', (0, 1, 2)), model.r))
-        # cylinder, frame [u, n, w] at S1; mass centre (l2 / 2, 0, 0)
-        half = model.l2 / 2
-        mass = unit(3)
-        if ref == 'joint':
-            mass = mass + half * unit(0, 3)
-        bodies.append(body('cylinder', 4, [('inertia.cylinder_mass', mass)]
-                           + diag_terms('inertia.cylinder_diagonal', (0, 1, 2)), model.l2))
-        # piston, frame [n, w, u] at S3; mass centre (0, 0, l3 / 2)
-        half = model.l3 / 2
-        mass = unit(3)
-        if ref == 'joint':
-            mass = mass + half * unit(2, 3)
-        bodies.append(body('piston', 4, [('inertia.piston_mass', mass)]
-                           + diag_terms('inertia.piston_diagonal', (0, 1, 2)), model.l3))
-        # lower platform: mass only
-        lower = np.zeros((p, 1, 1))
-        lower[self.index['inertia.lower_platform_mass'], 0, 0] = 1.0
-        bodies.append(Body('lower platform', np.zeros((1, 1)), lower,
-                           ('inertia.lower_platform_mass',)))
-        # upper platform about H, platform frame: J = [[d0, p0, p1], [p0, d1, p2], [p1, p2, d2]]
-        terms = [('inertia.upper_platform_mass', unit(3))]
-        terms += diag_terms('inertia.upper_platform_diagonal', (0, 1, 2))
-        for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
-            terms.append((f'inertia.upper_platform_products[{k}]', -unit(i, j)))
-        for k in range(3):
-            terms.append((f'{FIRST_MOMENT}[{k}]', unit(k, 3)))
-        bodies.append(body('upper platform', 4, terms, model.r))
+        for key in ('cross', 'cylinder', 'piston', 'lower_platform', 'upper_platform'):
+            if key == 'lower_platform':
+                basis = np.array([c[key][3:, 3:] for c in columns])
+            else:
+                T = np.diag([1.0 / lengths[key]] * 3 + [1.0])
+                basis = np.array([T @ c[key] @ T for c in columns])
+            used = tuple(self.names[i] for i in range(p) if np.any(basis[i]))
+            k = basis.shape[1]
+            bodies.append(Body(key.replace('_', ' '), np.zeros((k, k)), basis, used))
         return bodies
 
     def consistency(self, theta: np.ndarray) -> dict[str, float]:
