@@ -48,8 +48,6 @@ class Options:
     ``decimated_rate_hz``: rate of the observations; ``trim_s``: left out at both ends of
     each segment; ``min_segment_s``: shorter segments are left out; ``max_condition``: the
     largest condition number of the weighted base regressor (unit columns) accepted;
-    ``fit_tolerance``: how much worse (relative to the best consistent residual and to the
-    data's energy) a solution may fit for the prior to choose among them;
     ``margin_kg``: smallest eigenvalue each body's scaled pseudo-inertia matrix keeps."""
 
     stroke_cutoff_hz: float = 20.0
@@ -59,13 +57,12 @@ class Options:
     trim_s: float = 0.25
     min_segment_s: float = 1.0
     max_condition: float = 1e5
-    fit_tolerance: float = 1e-9
     margin_kg: float = 1e-6
 
     def check(self) -> None:
         """:class:`ValueError` naming the option for a value outside its range."""
         for name in ('stroke_cutoff_hz', 'force_cutoff_hz', 'decimated_rate_hz',
-                     'max_condition', 'fit_tolerance', 'margin_kg', 'min_segment_s'):
+                     'max_condition', 'margin_kg', 'min_segment_s'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'{name} must be a positive number, got {v!r}')
@@ -334,12 +331,9 @@ def fit(obs: Observations, prior: RobotModel, opt: Options = Options()) -> Ident
     ls = solve.weighted_least_squares(Yb, obs.f, obs.independent_fraction)
     solve.check_excitation(ls, base.names, opt.max_condition)
     W, y = solve.stack(obs.Y, obs.f, ls.weights)
-    # least squares that keeps the prior where the data see nothing (minimum norm, scaled)
-    S = solve.parameter_scales(names, theta_prior)
-    d, *_ = np.linalg.lstsq(W * S, y - W @ theta_prior, rcond=None)
-    theta_ls = theta_prior + S * d
     cf = solve.consistent_fit(W, y, theta_prior, par.bodies, names, base.rank,
-                              tolerance=opt.fit_tolerance, margin=opt.margin_kg)
+                              margin=opt.margin_kg)
+    theta_ls = cf.theta_least_squares
     low = {k: v for k, v in cf.min_eigenvalues.items() if v < 0.0}
     if low:
         raise SolverError('consistent fit', low, 'the solution is not physically consistent '

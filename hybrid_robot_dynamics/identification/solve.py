@@ -17,9 +17,9 @@ samples of the six actuators, ``f = Y theta``.
   below ``max_condition``; otherwise the base parameters in its weakest directions are named.
 * **Consistent fit**: the weighted residual is minimised subject to every body's
   pseudo-inertia matrix minus a margin being positive semidefinite (:mod:`.inertial`); then,
-  among the solutions that fit as well, the one nearest the prior in the directions the data
-  cannot see (the null space of the weighted regressor) is taken. Two semidefinite programs,
-  solved by cvxpy with Clarabel.
+  with the seen directions so fixed, the solution nearest the prior in the directions the
+  data cannot see (the null space of the weighted regressor) is taken. Two semidefinite
+  programs, solved by cvxpy with Clarabel (none when least squares is consistent already).
 """
 
 from __future__ import annotations
@@ -123,13 +123,15 @@ def check_excitation(fit: LeastSquares, names: Sequence[str], max_condition: flo
 @dataclass
 class ConsistentFit:
     """The physically consistent solution ``theta`` (p,), which steps ran (``status``) and
-    their time, and the smallest eigenvalue of each body's scaled pseudo-inertia matrix
-    (kg)."""
+    their time, the smallest eigenvalue of each body's scaled pseudo-inertia matrix (kg),
+    and the least-squares solution it started from (the prior's in the unseen
+    directions)."""
 
     theta: np.ndarray
     status: str
     solve_seconds: float
     min_eigenvalues: dict
+    theta_least_squares: np.ndarray
 
 
 SCALE_FLOORS = {'mass': 0.1, 'inertia': 1e-3, 'moment': 1e-3}
@@ -147,19 +149,23 @@ def parameter_scales(names: Sequence[str], prior: np.ndarray) -> np.ndarray:
 
 
 def consistent_fit(W: np.ndarray, y: np.ndarray, prior: np.ndarray, bodies: Sequence[Body],
-                   names: Sequence[str], rank: int, *, tolerance: float, margin: float
-                   ) -> ConsistentFit:
+                   names: Sequence[str], rank: int, *, margin: float) -> ConsistentFit:
     """The physically consistent fit of the weighted stacked rows ``W`` (rows, p), ``y``
-    (rows,), in two convex steps (both semidefinite programs, Clarabel):
+    (rows,), of which ``rank`` directions are seen, each body's scaled pseudo-inertia matrix
+    keeping ``margin`` (kg) as its smallest eigenvalue.
 
-    1. the smallest weighted residual ``r*`` of any vector whose bodies' scaled
-       pseudo-inertia matrices keep ``margin`` (kg) as smallest eigenvalue;
-    2. among the vectors with that residual (within ``tolerance`` of the data's energy, plus
-       ``tolerance`` of ``r*``), the one nearest the ``prior`` (p,) in the directions the data
-       do not see (``rank`` of them do; scaled by :func:`parameter_scales`).
+    The least-squares solution that keeps the ``prior`` (p,) in the unseen directions comes
+    first; when its bodies are consistent it is the answer. Otherwise two semidefinite
+    programs (Clarabel), in the least-squares solution's coordinates d = d_ls + D:
 
-    So the data decide every direction they see, also where a constraint binds, and the
-    prior only what they leave open."""
+    1. the D of smallest weighted residual |R D| (R: the regressor, QR-compressed) whose
+       bodies keep the margin; its seen part is unique (the residual is strictly convex in
+       it);
+    2. with that seen part fixed (a linear equality), the D nearest the prior in the unseen
+       directions (each parameter scaled by :func:`parameter_scales`).
+
+    So the data decide every direction they see, also where a body's constraint binds, and
+    the prior only what they leave open."""
     import time
 
     import cvxpy as cp
@@ -169,45 +175,44 @@ def consistent_fit(W: np.ndarray, y: np.ndarray, prior: np.ndarray, bodies: Sequ
     S = parameter_scales(names, prior)
     A = np.asarray(W, dtype=float) * S
     r0 = np.asarray(y, dtype=float) - np.asarray(W, dtype=float) @ prior
-    # compress: |A d - r0|^2 = |R d - Q^T r0|^2 + (|r0|^2 - |Q^T r0|^2)
-    Q, R = np.linalg.qr(A, mode='reduced')
-    z = Q.T @ r0
+    _, R = np.linalg.qr(A, mode='reduced')  # |A d - r0|^2 = |R (d - d_ls)|^2 + residual
     norm = np.linalg.norm(R, 2)
     if not np.isfinite(norm) or norm == 0.0:
         raise SolverError('regressor', None, 'the observations are all zero')
     R = R / norm
-    z = z / norm
-    energy = float(np.dot(y, y)) / norm ** 2
-    _, _, Vt = np.linalg.svd(R)
-    null = Vt[rank:].T  # (p, p - rank): directions the data do not see
-    d = cp.Variable(p)
-    constraints = _body_constraints(cp, d, bodies, prior, S, margin)
+    U, sv, Vt = np.linalg.svd(A / norm, full_matrices=False)
+    seen, unseen = Vt[:rank].T, Vt[rank:].T
+    d_ls = seen @ ((U[:, :rank].T @ (r0 / norm)) / sv[:rank])  # no unseen part: the prior's
+    theta_ls = prior + S * d_ls
+    eig = {b.name: b.min_eigenvalue(theta_ls) for b in bodies}
+    if min(eig.values()) >= margin:
+        return ConsistentFit(theta_ls, 'least squares (consistent)', 0.0, eig, theta_ls)
+    D = cp.Variable(p)
+    constraints = _body_constraints(cp, D, bodies, theta_ls, S, margin)
     t0 = time.perf_counter()
-    fit = _solve(cp, cp.Problem(cp.Minimize(cp.sum_squares(R @ d - z)), constraints), d,
-                 'data')
-    status = 'data only'
-    if null.shape[1]:
-        best = float(np.sum((R @ fit - z) ** 2))
-        bound = best * (1.0 + tolerance) + tolerance * energy
-        second = cp.Problem(cp.Minimize(cp.sum_squares(null.T @ d)),
-                            constraints + [cp.sum_squares(R @ d - z) <= bound])
-        fit = _solve(cp, second, d, 'prior')
+    D1 = _solve(cp, cp.Problem(cp.Minimize(cp.sum_squares(R @ D)), constraints), D, 'data')
+    status = 'data'
+    if unseen.shape[1]:
+        fixed = seen.T @ D1
+        second = cp.Problem(cp.Minimize(cp.sum_squares(unseen.T @ D)),
+                            constraints + [seen.T @ D == fixed])
+        D1 = _solve(cp, second, D, 'prior')
         status = 'data, then the prior'
     seconds = time.perf_counter() - t0
-    theta = prior + S * fit
+    theta = theta_ls + S * D1
     eig = {b.name: b.min_eigenvalue(theta) for b in bodies}
-    return ConsistentFit(theta, status, seconds, eig)
+    return ConsistentFit(theta, status, seconds, eig, theta_ls)
 
 
-def _body_constraints(cp, d, bodies: Sequence[Body], prior: np.ndarray, S: np.ndarray,
+def _body_constraints(cp, d, bodies: Sequence[Body], origin: np.ndarray, S: np.ndarray,
                       margin: float) -> list:
-    """Each body's scaled pseudo-inertia matrix at ``prior + S d`` minus ``margin`` I is
+    """Each body's scaled pseudo-inertia matrix at ``origin + S d`` minus ``margin`` I is
     positive semidefinite (a scalar >= for the 1 x 1 ones)."""
-    p = len(prior)
+    p = len(origin)
     out = []
     for b in bodies:
         k = b.constant.shape[0]
-        const = b.matrix(prior) - margin * np.eye(k)
+        const = b.matrix(origin) - margin * np.eye(k)
         coef = (b.basis * S[:, None, None]).reshape(p, k * k).T  # (k*k, p), row-major
         expr = cp.reshape(coef @ d, (k, k), order='C') + const
         if k == 1:

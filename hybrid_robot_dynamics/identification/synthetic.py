@@ -73,9 +73,11 @@ def write_joint_state_bag(path: str | os.PathLike, stamp_ns: np.ndarray,
                           effort: np.ndarray, *, topic: str = '/joint_states',
                           names: Sequence[str] = ACTUATOR_NAMES,
                           frame_id: str = BASE_FRAME_DEFAULT,
-                          log_delay_ns: int = 200_000) -> Path:
-    """A new bag directory ``path`` with one JointState per sample on ``topic`` (log time =
-    stamp + ``log_delay_ns``, as a recorder receives them). ``position``, ``velocity``,
+                          log_delay_ns: int = 200_000,
+                          log_time_ns: np.ndarray | None = None) -> Path:
+    """A new bag directory ``path`` with one JointState per sample on ``topic``, stamped
+    ``stamp_ns``, logged at ``log_time_ns`` (default: stamp + ``log_delay_ns``, as a
+    recorder receives them; the bag is read in log-time order). ``position``, ``velocity``,
     ``effort`` are (N, 6) in the order A..F; ``names`` is the order the messages list the
     actuators in (a permutation of actuator_A..F, possibly with other joints, whose values
     are 0); ``velocity`` None writes messages without velocities. Returns the bag
@@ -109,8 +111,10 @@ def write_joint_state_bag(path: str | os.PathLike, stamp_ns: np.ndarray,
     w = BagWriter(path)
     try:
         t = w.add_topic(topic, 'sensor_msgs/msg/JointState')
+        logs = (stamp_ns + log_delay_ns if log_time_ns is None
+                else np.asarray(log_time_ns, dtype=np.int64))
         for i in range(n):
-            w.write(t, int(stamp_ns[i]) + log_delay_ns, rows[i].tobytes())
+            w.write(t, int(logs[i]), rows[i].tobytes())
         return w.close()
     except BaseException:
         w.abort()
