@@ -137,3 +137,14 @@ def test_bad_settings(tmp_path, capsys, data):
     line = _refused(tmp_path, capsys, bag, '--force-cutoff', '60')
     assert 'force_cutoff_hz' in line, line
     assert SHORT.period_s == 6.0
+
+
+def test_strokes_no_pose_has(tmp_path, capsys, data):
+    """Inside every cylinder, but no orientation of the upper platform gives leg D this
+    length: the forward kinematics refuses, and the line says when."""
+    st, lam, v, f = (a.copy() for a in data)
+    lam[2000:3000, 3] = 0.6
+    line = _refused(tmp_path, capsys, write_bag(tmp_path / 'bag', st, lam, v, f))
+    assert 'forward kinematics refuses' in line and 'leg D' in line, line
+    t = float(line.split('at t = ')[1].split(' s')[0])
+    assert 1.9 < t < 2.1, line
