@@ -253,16 +253,45 @@ def _largest_scale(model: RobotModel, s: Excitation, shape: np.ndarray, t: np.nd
     return lo
 
 
-def excitation_condition(model: RobotModel, state: PlatformState) -> float:
-    """The condition number of the base regressor of a motion
-    (:func:`.dynamics.base_parameters`: unit columns), each actuator's rows divided by the
-    model's RMS force of that actuator on the motion (as a noise level proportional to each
-    actuator's force would weight them)."""
-    from .dynamics import base_parameters, inverse_dynamics_regressor, parameter_vector
+STRUCTURE_SAMPLES = 200
+"""Random states on which the structure of the base parameters is found."""
+
+
+def structural_base(model: RobotModel):
+    """The base parameters of the model's structure (:func:`.dynamics.base_parameters` of the
+    regressor on random states near home, every velocity and acceleration present,
+    deterministic): which parameters a motion can determine at best, and in which
+    combinations. A motion is judged against it (a recording that excites less is not taken
+    for a smaller structure)."""
+    from .dynamics import base_parameters, inverse_dynamics_regressor
+
+    rng = np.random.default_rng(0)
+    n = STRUCTURE_SAMPLES
+    x = np.zeros((n, 6))
+    x[:, 2] = model.h
+    x += rng.uniform(-1, 1, (n, 6)) * [0.03, 0.03, 0.03, 0.1, 0.1, 0.1]
+    st = state_from_task(x, rng.normal(size=(n, 6)) * [0.2, 0.2, 0.2, 0.5, 0.5, 0.5],
+                         rng.normal(size=(n, 6)) * [1, 1, 1, 3, 3, 3.0])
+    return base_parameters(inverse_dynamics_regressor(model, st).force)
+
+
+def excitation_condition(model: RobotModel, state: PlatformState, base=None) -> float:
+    """The condition number of the base regressor of a motion: the columns of ``base``'s
+    independent parameters (default :func:`structural_base`), each actuator's rows divided by
+    the model's RMS force of that actuator on the motion (as a noise level proportional to
+    each actuator's force would weight them), every column scaled to unit length. From the
+    eigenvalues of its 15 x 15 Gram matrix (the square of the condition number, ~1e7, is far
+    from round-off)."""
+    from .dynamics import inverse_dynamics_regressor, parameter_vector
+    base = structural_base(model) if base is None else base
     Y = inverse_dynamics_regressor(model, state).force
     f = Y @ parameter_vector(model)
     rms = np.sqrt(np.mean(f * f, axis=0))
-    return float(base_parameters(Y, weights=1.0 / np.where(rms > 0, rms, 1.0)).condition)
+    B = base.base_regressor(Y) / np.where(rms > 0, rms, 1.0)[None, :, None]
+    G = np.einsum('nki,nkj->ij', B, B)
+    d = np.sqrt(np.diag(G))
+    ev = np.linalg.eigvalsh(G / np.outer(d, d))
+    return float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else math.inf
 
 
 def design_excitation(model: RobotModel, settings: Excitation = Excitation()
@@ -279,6 +308,7 @@ def design_excitation(model: RobotModel, settings: Excitation = Excitation()
     t_cond = np.arange(CONDITION_SAMPLES) * (settings.period_s / CONDITION_SAMPLES)
     rng = np.random.default_rng(settings.seed)
     nominal = np.array(EXCITATION_NOMINAL)
+    base = structural_base(model)
     best = None
     for cand in range(settings.candidates):
         k = np.arange(1, H + 1, dtype=float)
@@ -293,7 +323,7 @@ def design_excitation(model: RobotModel, settings: Excitation = Excitation()
         if limit <= 0.0:
             continue
         coef = settings.amplitude * limit * shape
-        cond = excitation_condition(model, _motion_state(model, settings, coef, t_cond))
+        cond = excitation_condition(model, _motion_state(model, settings, coef, t_cond), base)
         if best is None or cond < best.condition:
             best = ExcitationMotion(settings, coef, cond, limit, cand)
     if best is None:

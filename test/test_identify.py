@@ -18,10 +18,11 @@ from ident_helpers import SHORT, files, motion, recording, run, write_bag
 from hybrid_robot_dynamics import inverse_dynamics_one
 from hybrid_robot_dynamics.dynamics import (base_parameters, inverse_dynamics,
                                             inverse_dynamics_regressor, parameter_vector)
-from hybrid_robot_dynamics.identification.pipeline import relative_rms, structural_base
+from hybrid_robot_dynamics.identification.pipeline import relative_rms
 from hybrid_robot_dynamics.identification.synthetic import varied_robot
 from hybrid_robot_dynamics.model import default_model, model_from_file
-from hybrid_robot_dynamics.trajectories import Excitation, design_excitation, scenario_state
+from hybrid_robot_dynamics.trajectories import (Excitation, design_excitation, scenario_state,
+                                                structural_base)
 
 PRIOR = default_model()
 ROBOT = varied_robot(PRIOR)
@@ -59,15 +60,10 @@ def _identify_quiet(tmp, name, data):
 
 
 def _base_truth(report):
-    names = tuple(PRIOR_NAMES)
-    base = structural_base(PRIOR, names)
+    base = structural_base(PRIOR)
     truth = base.base(parameter_vector(ROBOT))
     assert [b['name'] for b in report['base_parameters']] == list(base.names)
     return base, truth
-
-
-PRIOR_NAMES = inverse_dynamics_regressor(PRIOR, scenario_state('general', np.zeros(1),
-                                                                PRIOR.h)).names
 
 
 def test_exact_recording_recovers_the_base_parameters(exact):

@@ -295,36 +295,15 @@ def relative_rms(f: np.ndarray, predicted: np.ndarray) -> np.ndarray:
     return err / np.maximum(ref, 1e-300)
 
 
-STRUCTURE_SAMPLES = 200
-"""Random states on which the structure of the base parameters is found."""
-
-
-def structural_base(model: RobotModel, names) -> object:
-    """The base parameters of the model's structure (:func:`..dynamics.base_parameters` of
-    the regressor on random states near home: every velocity and acceleration present), so
-    that a recording that excites less than the model allows is caught, not taken as a
-    smaller structure."""
-    from ..dynamics import base_parameters, inverse_dynamics_regressor
-    from ..trajectories import state_from_task
-
-    rng = np.random.default_rng(0)
-    n = STRUCTURE_SAMPLES
-    x = np.zeros((n, 6))
-    x[:, 2] = model.h
-    x += rng.uniform(-1, 1, (n, 6)) * [0.03, 0.03, 0.03, 0.1, 0.1, 0.1]
-    st = state_from_task(x, rng.normal(size=(n, 6)) * [0.2, 0.2, 0.2, 0.5, 0.5, 0.5],
-                         rng.normal(size=(n, 6)) * [1, 1, 1, 3, 3, 3.0])
-    reg = inverse_dynamics_regressor(model, st)
-    return base_parameters(reg.force, tuple(names))
-
-
 def fit(obs: Observations, prior: RobotModel, opt: Options = Options()) -> Identification:
     """The estimates from the observations (module docstring); the identified model is built
     (and so checked) by :func:`..model.build_model` on the prior's parameters."""
+    from ..trajectories import structural_base
+
     par = Parameterisation(obs.names, prior)
     names = par.names
     theta_prior = par.theta(prior)
-    base = structural_base(prior, names)
+    base = structural_base(prior)
     # Y theta = Y_I theta_I + Y_D theta_D = Y_I (theta_I + K theta_D): Y_I is the base
     # regressor of the base parameters
     Yb = base.base_regressor(obs.Y)
