@@ -58,8 +58,10 @@ SIMULATE_BLOCK = 65_536
 
 def _simulate(args) -> int:
     from . import outputs
-    from .trajectories import sample_count
+    from .trajectories import EXCITATION, PERIOD_S, sample_count
 
+    if args.duration is None:  # the motion's own: 3 s, or two periods of the excitation
+        args.duration = 2 * args.period if args.scenario == EXCITATION else PERIOD_S
     try:
         n = sample_count(args.dt, args.duration)
     except ValueError as err:
@@ -87,9 +89,13 @@ def _simulate_run(args, model, n: int) -> int:
     from . import outputs, report
     from .dynamics import PlatformState, inverse_dynamics
     from .trajectories import scenario_state
+    from .verbs.motion import motion_from_args
 
+    scenario, line = motion_from_args(args, model)
+    if line:
+        print(line)
     t = np.arange(n) * args.dt  # exactly trajectories.time_grid(dt, duration)
-    first = scenario_state(args.scenario, t[:1], model.h)
+    first = scenario_state(scenario, t[:1], model.h)
     static = inverse_dynamics(model, PlatformState.at_rest(first.position, first.quaternion))
     kept = {f: [] for f in ('force', 'power', 'lock_torque', 'min_singular_value',
                             'condition')}
@@ -99,7 +105,7 @@ def _simulate_run(args, model, n: int) -> int:
         fh.write(report.csv_header(['tau_lock']))
         for start in range(0, n, SIMULATE_BLOCK):
             tb = t[start:start + SIMULATE_BLOCK]
-            res = inverse_dynamics(model, scenario_state(args.scenario, tb, model.h))
+            res = inverse_dynamics(model, scenario_state(scenario, tb, model.h))
             report.write_rows(fh, np.hstack([report.csv_table(
                 tb, res.displacement, res.velocity, res.force, res.power),
                 res.lock_torque[:, None]]))
@@ -120,20 +126,22 @@ def _simulate_run(args, model, n: int) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .trajectories import SCENARIOS
+    from .verbs.motion import add_motion_args
 
     parser = _Parser(prog='hybrid_robot_dynamics',
                      description='Inverse dynamics of the two-module hybrid parallel robot.')
     sub = parser.add_subparsers(dest='verb', metavar='VERB', parser_class=_Parser)
     sim = sub.add_parser('simulate', help='run a paper scenario through the inverse dynamics',
-                         description='Run one of the paper\'s eq. 5 scenarios through the '
-                                     'inverse dynamics; write the exchange CSV (see '
-                                     'doc/model.md), optionally a plot, and print a summary.')
-    sim.add_argument('--scenario', required=True, choices=sorted(SCENARIOS))
+                         description='Run one of the paper\'s eq. 5 scenarios (or the '
+                                     'excitation motion) through the inverse dynamics; '
+                                     'write the exchange CSV (see doc/model.md), optionally '
+                                     'a plot, and print a summary.')
+    add_motion_args(sim)
     _model_args(sim)
     sim.add_argument('--dt', type=float, default=0.01, help='sample spacing, s (0.01)')
-    sim.add_argument('--duration', type=float, default=3.0,
-                     help=f'duration, s (3.0); at most {SIMULATE_MAX_SAMPLES} samples')
+    sim.add_argument('--duration', type=float, default=None,
+                     help=f'duration, s (3.0; excitation: two periods); at most '
+                          f'{SIMULATE_MAX_SAMPLES} samples')
     sim.add_argument('--csv', required=True, metavar='OUT.csv')
     sim.add_argument('--plot', metavar='OUT.png')
     sim.set_defaults(func=_simulate)

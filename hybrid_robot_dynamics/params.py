@@ -187,20 +187,36 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
 SCENARIO_NAMES = ('general', 'vertical_yaw', 'x_roll')
 """The paper's eq. 5 reference motions (``trajectories.SCENARIOS``; a test checks they agree)."""
 
+MOTION_NAMES = SCENARIO_NAMES + ('excitation',)
+"""Every motion the publisher plays: the paper's and the excitation (``trajectories.MOTIONS``;
+a test checks they agree)."""
+
 PUBLISHER_PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec('rate_hz', DOUBLE, 1000.0, 'Hz', 'publish rate (the 3 s pass is precomputed: '
-              'at most 30,001 setpoints)', low=0.0, low_open=True, high=10_000.0,
-              read_only=True),
-    ParamSpec('scenario', STRING, 'general', '', 'reference motion (paper eq. 5)',
-              choices=SCENARIO_NAMES, read_only=True),
+    ParamSpec('rate_hz', DOUBLE, 1000.0, 'Hz', 'publish rate (the pass is precomputed: the '
+              '3 s of a paper scenario, excitation.periods periods of the excitation, at most '
+              '1,000,000 setpoints)', low=0.0, low_open=True, high=10_000.0, read_only=True),
+    ParamSpec('scenario', STRING, 'general', '', 'reference motion: the paper\'s eq. 5 '
+              'scenarios, or excitation (a periodic Fourier motion for identify, designed at '
+              'start for the robot of the model parameters: limits, low condition number)',
+              choices=MOTION_NAMES, read_only=True),
     ParamSpec('loop', BOOL, False, '', 'true: play forward and backward forever; false: one '
               'pass, then idle', read_only=True),
     ParamSpec('wait_for_subscribers', INTEGER, 0, '', 'matched subscriptions of setpoint to '
               'wait for before starting', low=0, high=1000, read_only=True),
+    ParamSpec('excitation.period_s', DOUBLE, 12.5, 's', 'period of the excitation motion',
+              low=0.1, high=3600.0, read_only=True),
+    ParamSpec('excitation.harmonics', INTEGER, 5, '', 'harmonics of the excitation\'s Fourier '
+              'series', low=1, high=50, read_only=True),
+    ParamSpec('excitation.amplitude', DOUBLE, 0.9, '', 'fraction of the largest amplitude '
+              'within the limits', low=0.0, low_open=True, high=1.0, read_only=True),
+    ParamSpec('excitation.seed', INTEGER, 0, '', 'seed of the excitation\'s candidate draws '
+              '(the motion is deterministic for a seed)', low=0, high=2 ** 62, read_only=True),
+    ParamSpec('excitation.periods', INTEGER, 2, '', 'periods in one pass of the excitation',
+              low=1, high=1000, read_only=True),
     next(p for p in NODE_PARAMETERS if p.name == 'base_frame'),
 )
-"""The parameters of ``setpoint_publisher`` (with ``geometry.module_height`` of the model
-table; ``base_frame`` is the node's)."""
+"""The parameters of ``setpoint_publisher`` (with the model table, whose robot the excitation
+is designed for; ``base_frame`` is the node's)."""
 
 SIM_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('sim.timestep', DOUBLE, 1e-4, 's',

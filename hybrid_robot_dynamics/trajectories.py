@@ -88,9 +88,37 @@ def state_from_task(x: np.ndarray, xd: np.ndarray, xdd: np.ndarray) -> PlatformS
                          angular_velocity=omega, angular_acceleration=eps)
 
 
-def scenario_state(scenario: str, t: np.ndarray, h: float) -> PlatformState:
-    """Platform states of a scenario at times t (s), for module height h (m)."""
+def scenario_state(scenario, t: np.ndarray, h: float) -> PlatformState:
+    """Platform states of a scenario at times t (s), for module height h (m). ``scenario``:
+    the name of one of the paper's (:data:`SCENARIOS`) or a designed excitation
+    (:class:`ExcitationMotion`, :func:`motion`)."""
+    if isinstance(scenario, ExcitationMotion):
+        return scenario.state(t, h)
     return state_from_task(*task_coordinates(scenario, t, h))
+
+
+EXCITATION = 'excitation'
+MOTIONS: tuple[str, ...] = tuple(SCENARIOS) + (EXCITATION,)
+"""Every motion by name: the paper's scenarios and the excitation (:func:`motion`)."""
+
+
+def motion(name: str, model: RobotModel, settings: 'Excitation | None' = None):
+    """What :func:`scenario_state` takes for the motion ``name``: the name itself for one of
+    the paper's scenarios, the excitation designed for ``model`` (with ``settings``) for
+    ``excitation``. ValueError for an unknown name."""
+    if name == EXCITATION:
+        return design_excitation(model, settings or Excitation())
+    if name not in SCENARIOS:
+        raise ValueError(f'unknown motion {name!r}; choose one of ' + ', '.join(MOTIONS))
+    return name
+
+
+def motion_duration(scenario, periods: int = 2) -> float:
+    """The natural length of a motion, s: the paper's 3 s, or ``periods`` periods of an
+    excitation."""
+    if isinstance(scenario, ExcitationMotion):
+        return periods * scenario.settings.period_s
+    return PERIOD_S
 
 
 # ---------------------------------------------------------------------------------------------
@@ -181,6 +209,9 @@ class ExcitationMotion:
 
     def duration(self, periods: int = 1) -> float:
         return periods * self.settings.period_s
+
+    def __str__(self) -> str:
+        return EXCITATION
 
 
 def _fourier(coef: np.ndarray, s: Excitation, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -96,3 +96,62 @@ def test_every_base_parameter_is_excited(motion):
 def test_bad_settings(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         design_excitation(MODEL, Excitation(**bad))
+
+
+def test_the_publisher_plays_the_excitation_and_logs_its_condition_number():
+    """setpoint_publisher with scenario excitation: designed at start for the params file's
+    robot, the condition number logged, the setpoints those of the designed motion."""
+    import ros_helpers as rh
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from hybrid_robot_dynamics.trajectories import scenario_state
+
+    settings = Excitation(period_s=2.0, harmonics=3, seed=4)
+    expected = design_excitation(MODEL, settings)
+    with rh.RosSide('test_excitation_publisher') as side:
+        side.subscribe(MultiDOFJointTrajectory, 'setpoint', qos=1000)
+        pub = rh.Process('setpoint_publisher', ros_args=(
+            '-p', 'scenario:=excitation', '-p', 'excitation.period_s:=2.0', '-p',
+            'excitation.harmonics:=3', '-p', 'excitation.seed:=4', '-p',
+            'excitation.periods:=1', '-p', 'rate_hz:=100.0', '-p', 'wait_for_subscribers:=1'))
+        try:
+            msgs = side.wait_count('setpoint', 201, rh.START_TIMEOUT_S, 'a whole pass')
+        finally:
+            rc = pub.stop()
+            rh.assert_clean_exit(pub, rc)
+        out, err = pub.output()
+    assert f'condition number {expected.condition:.4g}' in out + err, out + err
+    ref = scenario_state(expected, np.arange(201) * 0.01, MODEL.h)
+    got = np.array([[t.translation.x, t.translation.y, t.translation.z] for t in
+                    (m.points[0].transforms[1] for m in msgs[:201])])
+    np.testing.assert_allclose(got, ref.position + [0.0, 0.0, MODEL.h], atol=1e-12)
+
+
+def test_the_publisher_table_agrees_with_the_library():
+    from hybrid_robot_dynamics.params import MOTION_NAMES, PUBLISHER_PARAMETERS
+    from hybrid_robot_dynamics.trajectories import MOTIONS
+    assert MOTION_NAMES == MOTIONS
+    table = {p.name: p for p in PUBLISHER_PARAMETERS}
+    d = Excitation()
+    for name, value in (('period_s', d.period_s), ('harmonics', d.harmonics),
+                        ('amplitude', d.amplitude), ('seed', d.seed)):
+        assert table[f'excitation.{name}'].default == value, name
+
+
+def test_simulate_and_closed_loop_play_it_and_print_the_condition_number(tmp_path, capsys):
+    from ident_helpers import run
+    settings = Excitation(period_s=2.0, harmonics=3, seed=4)
+    cond = design_excitation(MODEL, settings).condition
+    args = ['--scenario', 'excitation', '--period', '2', '--harmonics', '3', '--seed', '4']
+    code, out, err = run(['simulate', *args, '--csv', tmp_path / 'e.csv'], capsys)
+    assert code == 0, err
+    assert f'condition number {cond:.4g}' in out, out
+    rows = (tmp_path / 'e.csv').read_text().splitlines()
+    assert len(rows) == 1 + 401  # two periods at 0.01 s
+    code, out, err = run(['closed-loop', *args, '--duration', '0.3'], capsys)
+    assert code == 0, err
+    assert f'condition number {cond:.4g}' in out, out
+    code, out, err = run(['simulate', *args, '--amplitude', '0', '--csv', tmp_path / 'x.csv'],
+                         capsys)
+    assert code == 2 and 'amplitude must be in (0, 1]' in err, err
+    assert not (tmp_path / 'x.csv').exists()

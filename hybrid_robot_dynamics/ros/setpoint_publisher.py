@@ -11,8 +11,13 @@ on the motion, so consumers see an exact grid whatever the timer jitter.
 Parameters (declared in ``params.PUBLISHER_PARAMETERS``; read-only: they shape the
 precomputed trajectory):
 
-* ``scenario`` (``general`` | ``vertical_yaw`` | ``x_roll``), ``rate_hz`` (default 1000.0, at
-  most 10 kHz);
+* ``scenario`` (``general`` | ``vertical_yaw`` | ``x_roll`` | ``excitation``), ``rate_hz``
+  (default 1000.0, at most 10 kHz);
+* ``excitation.period_s``, ``excitation.harmonics``, ``excitation.amplitude``,
+  ``excitation.seed``, ``excitation.periods``: the excitation motion
+  (:func:`..trajectories.design_excitation`), designed at start for the robot of the model
+  parameters (its geometry and ``limits.*``); the condition number it reaches is logged. A
+  pass is ``excitation.periods`` periods;
 * ``loop`` (default false): false publishes one pass t = 0, 1/rate_hz, ..., 3 s, logs that
   the pass is complete and then idles (keeps running, publishes nothing) until shut down;
   true plays the motion forward and backward, over and over (the time-reversed motion has
@@ -21,7 +26,8 @@ precomputed trajectory):
 * ``wait_for_subscribers`` (default 0): do not start until the ``setpoint`` publisher has
   matched this many subscriptions (for runs that must not lose the first samples);
 * ``base_frame`` (the node's parameter: frame id of the setpoints);
-* ``geometry.module_height`` (h, from the library's table; so the robot's params file applies).
+* the model parameters (the library's table, read-only here; so the robot's params file
+  applies: h for every motion, the whole robot for the excitation).
 
 The whole trajectory is encoded to CDR once at start
 (:func:`..codec.setpoint.encode_setpoints`); a timer tick only writes the stamp into one
@@ -30,6 +36,7 @@ message's bytes and publishes them.
 
 from __future__ import annotations
 
+import dataclasses
 import struct
 import sys
 
@@ -37,15 +44,19 @@ import numpy as np
 from rclpy.node import Node
 
 from .. import interface
+from ..errors import ParameterError
 from ..codec.setpoint import encode_setpoints, setpoint_encoder
 from ..dynamics import PlatformState
-from ..params import PUBLISHER_PARAMETERS, coerce, spec
-from ..trajectories import scenario_state, time_grid
+from ..params import MODEL_PARAMETER_NAMES, MODEL_PARAMETERS, PUBLISHER_PARAMETERS, coerce
+from ..trajectories import (EXCITATION, Excitation, motion, motion_duration, scenario_state,
+                            time_grid)
 from . import runtime
 from .parameters import declare_table
 from .qos import endpoint
 
 NODE_NAME = 'setpoint_publisher'
+MAX_SETPOINTS = 1_000_000
+"""The most setpoints one pass may have (they are encoded at start)."""
 
 
 class SetpointPublisher(Node):
@@ -53,7 +64,8 @@ class SetpointPublisher(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        table = PUBLISHER_PARAMETERS + (spec('geometry.module_height'),)
+        table = PUBLISHER_PARAMETERS + tuple(dataclasses.replace(p, read_only=True)
+                                             for p in MODEL_PARAMETERS)
         values = declare_table(self, table)
         specs = {p.name: p for p in table}
         v = {name: coerce(name, values[name], specs) for name in specs}
@@ -63,10 +75,15 @@ class SetpointPublisher(Node):
         self._wait_for = v['wait_for_subscribers']
         self._frame = v['base_frame']
         h = v['geometry.module_height']
-        t = time_grid(1.0 / self._rate_hz)
-        state = scenario_state(self._scenario, t, h)
+        scenario = self._motion(v)
+        t = time_grid(1.0 / self._rate_hz, motion_duration(scenario, v['excitation.periods']))
+        if len(t) > MAX_SETPOINTS:
+            raise ParameterError('excitation.periods', v['excitation.periods'],
+                                 f'a pass of {len(t)} setpoints at rate_hz {self._rate_hz:g}, '
+                                 f'more than {MAX_SETPOINTS}')
+        state = scenario_state(scenario, t, h)
         if self._loop and len(t) > 2:
-            back = scenario_state(self._scenario, t[-2:0:-1], h)
+            back = scenario_state(scenario, t[-2:0:-1], h)
             rev = PlatformState(back.position, -back.velocity, back.acceleration,
                                 back.quaternion, -back.angular_velocity,
                                 back.angular_acceleration)
@@ -86,6 +103,24 @@ class SetpointPublisher(Node):
         self.get_logger().info(
             f'publishing scenario {self._scenario!r} at {self._rate_hz:g} Hz '
             f'({len(t)} samples per pass, loop {str(self._loop).lower()})')
+
+    def _motion(self, v):
+        """The scenario's name, or the excitation designed for the model of ``v``."""
+        if self._scenario != EXCITATION:
+            return self._scenario
+        from ..model import build_model
+        model = build_model({n: v[n] for n in MODEL_PARAMETER_NAMES})
+        try:
+            m = motion(EXCITATION, model, Excitation(
+                period_s=v['excitation.period_s'], harmonics=v['excitation.harmonics'],
+                amplitude=v['excitation.amplitude'], seed=v['excitation.seed']))
+        except ValueError as err:
+            raise ParameterError('scenario', EXCITATION, str(err)) from err
+        self.get_logger().info(
+            f'excitation: period {m.settings.period_s:g} s, {m.settings.harmonics} harmonics, '
+            f'amplitude {m.settings.amplitude:g}, seed {m.settings.seed}: candidate '
+            f'{m.candidate} of {m.settings.candidates}, condition number {m.condition:.4g}')
+        return m
 
     def _tick(self) -> None:
         if not self._started:

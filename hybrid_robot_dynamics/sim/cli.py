@@ -19,7 +19,7 @@ EPILOG = ('Prints a table and ends with one JSON line: max_position_error_m, '
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``closed-loop`` verb on ``subparsers`` (of the package's CLI)."""
-    from ..trajectories import SCENARIOS
+    from ..verbs.motion import add_motion_args
 
     p = subparsers.add_parser(
         'closed-loop', help='the simulated robot (MuJoCo) tracking a scenario',
@@ -27,7 +27,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     'references into the actuator PD plus feedforward (closed loop), or the '
                     'library\'s forces alone (--open-loop), or forces from a CSV (--forces).',
         epilog=EPILOG)
-    p.add_argument('--scenario', required=True, choices=sorted(SCENARIOS))
+    add_motion_args(p)
     p.add_argument('--params', metavar='FILE',
                    help='ROS 2 params file for both the controller\'s model and the plant '
                         '(default: the paper\'s robot)')
@@ -50,7 +50,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                            'other columns ignored except tau_lock), interpolated linearly')
     p.add_argument('--rate', type=float, default=1000.0,
                    help='control rate, Hz (closed loop; also the recording rate) (1000)')
-    p.add_argument('--duration', type=float, default=3.0, help='simulated time, s (3.0)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='simulated time, s (3.0; excitation: two periods)')
     p.add_argument('--csv', metavar='OUT.csv', help='write the time series')
     p.add_argument('--plot', metavar='OUT.png', help='plot stroke and platform errors')
     p.set_defaults(func=run)
@@ -120,15 +121,22 @@ def _run(args) -> int:
         gains_over['max_effort'] = [args.max_effort]
     gains = controller_gains(gains_over)
     plant = Plant(plant_model, sim_over)
+    from ..trajectories import motion_duration
+    from ..verbs.motion import motion_from_args
+    scenario, line = motion_from_args(args, controller_model)
+    if line:
+        print(line)
+    if args.duration is None:
+        args.duration = motion_duration(scenario)
     if args.open_loop:
-        result = open_loop(controller_model, plant, args.scenario, args.duration, args.rate)
+        result = open_loop(controller_model, plant, scenario, args.duration, args.rate)
         what = 'open loop on the library\'s forces (step midpoints)'
     elif args.forces:
         table = read_forces_csv(args.forces)
-        result = forces_loop(table, plant, args.scenario, args.duration, args.rate)
+        result = forces_loop(table, plant, scenario, args.duration, args.rate)
         what = f'open loop on {args.forces} ({len(table.t)} samples, interpolated)'
     else:
-        result = closed_loop(controller_model, plant, args.scenario, gains, args.rate,
+        result = closed_loop(controller_model, plant, scenario, gains, args.rate,
                              args.duration)
         ff = 'feedforward + PD' if gains.feedforward else 'PD only'
         what = (f'closed loop, {ff}, kp {_gain_text(gains.kp)} N/m, kd '

@@ -81,7 +81,7 @@ class LoopResult:
             'sim_seconds': self.sim_seconds,
             'wall_seconds': self.wall_seconds,
             'mode': self.mode,
-            'scenario': self.scenario,
+            'scenario': str(self.scenario),
             'diverged': self.diverged,
         }
 
