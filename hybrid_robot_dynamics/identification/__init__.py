@@ -10,6 +10,8 @@ layer: it imports scipy and cvxpy; the library stays numpy only).
 * :mod:`.inertial` -- the params file's values <-> the regressor's vector, the bodies'
   pseudo-inertia matrices, the params-file writer;
 * :mod:`.report` -- the JSON report, the summary, the plot;
+* :mod:`.synthetic` -- recordings from the library's own forces (a robot with a payload,
+  noisy efforts, a JointState bag), for the tests, the bench and trying it out;
 * :mod:`.errors`, :mod:`.threads` (one BLAS thread for the fits).
 
 The verb: :mod:`hybrid_robot_dynamics.verbs.identify`; the method: doc/identification.md.
