@@ -19,7 +19,8 @@ from bag_helpers import assert_one_line_error, general_setpoints, run_cli, write
 from mcap.data_stream import RecordBuilder
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import (Channel, Chunk, DataEnd, Footer, Header, Message, Schema)
-from mcap.stream_reader import StreamReader
+from mcap.exceptions import EndOfFile
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC, CompressionType, IndexType, Writer
 
 from hybrid_robot_dynamics.bag import info as info_mod
@@ -89,8 +90,8 @@ def test_every_writer_option_reads_back(tmp_path, chunked, summary, statistics, 
                        statistics=statistics, indexes=indexes, compression=compression)
     got, r = _ours(f)
     assert got == msgs
-    assert {n: t.message_count for n, t in r.topics.items()} == _counts(msgs)
-    assert {t.type for t in r.topics.values()} == {'std_msgs/msg/String'}
+    assert {t.name: t.message_count for t in r.topics} == _counts(msgs)
+    assert {t.type for t in r.topics} == {'std_msgs/msg/String'}
     assert r.warnings == [] and r.finalised
     assert r.time_range() == (msgs[0][1], msgs[-1][1])
     with open(f, 'rb') as fh:
@@ -122,7 +123,7 @@ def test_info_when_the_summary_repeats_only_channels_or_only_schemas(tmp_path, c
                        repeat_schemas=schemas)
     got, r = _ours(f)
     assert got == msgs
-    assert {n: (t.type, t.message_count) for n, t in r.topics.items()} == {
+    assert {t.name: (t.type, t.message_count) for t in r.topics} == {
         '/a': ('std_msgs/msg/String', 15), '/b': ('std_msgs/msg/String', 15)}
 
 
@@ -206,6 +207,95 @@ def test_unknown_records_are_skipped(tmp_path):
     assert p.returncode == 0 and 'Count: 5' in p.stdout
 
 
+UNKNOWN_OPS = (0x00, 0x10, 0x42, 0x7F, 0x80, 0xFF)
+"""Opcodes the format does not define (0x00 reserved, 0x10-0x7F future, 0x80-0xFF private)."""
+
+
+def _chunk_file(path, inner: bytes) -> Path:
+    """A file of one uncompressed chunk holding the records ``inner`` (no CRC)."""
+    chunk = Chunk(compression='', data=inner, message_start_time=0, message_end_time=0,
+                  uncompressed_crc=0, uncompressed_size=len(inner))
+    path.write_bytes(MCAP0_MAGIC + _rec(Header('ros2', 'test')) + _rec(chunk)
+                     + _rec(DataEnd(0)) + _rec(Footer(0, 0, 0)) + MCAP0_MAGIC)
+    return path
+
+
+def _inner_records(rng, n: int, uniform: bool) -> tuple[list[bytes], list[Message]]:
+    schema = Schema(id=1, name='std_msgs/msg/String', encoding='ros2msg', data=b'string data')
+    chan = Channel(id=3, topic='/a', message_encoding='cdr', metadata={}, schema_id=1)
+    recs, msgs = [_rec(schema), _rec(chan)], []
+    for i in range(n):
+        if not uniform and rng.random() < 0.3:
+            op = int(rng.choice(UNKNOWN_OPS))
+            recs.append(_unknown(op, bytes(rng.integers(0, 256, int(rng.integers(0, 40)),
+                                                        dtype=np.uint8))))
+        size = 12 if uniform else int(rng.integers(0, 50))
+        m = Message(channel_id=3, log_time=100 + i, publish_time=50 + i, sequence=i,
+                    data=bytes(rng.integers(0, 256, size, dtype=np.uint8)))
+        recs.append(_rec(m))
+        msgs.append(m)
+    return recs, msgs
+
+
+def _library_chunk(path):
+    """The Messages of the file's chunk as the mcap library's in-chunk loop
+    (``mcap.stream_reader.breakup_chunk``) reads them."""
+    with open(path, 'rb') as fh:
+        for rec in StreamReader(fh, emit_chunks=True).records:
+            if isinstance(rec, Chunk):
+                return [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data)
+                        for m in breakup_chunk(rec) if isinstance(m, Message)]
+
+
+def _ours_chunk(path):
+    with McapFile(path) as f:
+        (ref,) = f.chunks
+        a = f.read_chunk(ref)
+        return [(int(a.channel[i]), int(a.sequence[i]), int(a.log_time[i]),
+                 int(a.publish_time[i]), a.data(i)) for i in range(len(a))]
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_in_chunk_loop_equals_the_library_on_unknown_records(tmp_path, seed):
+    """Inside a decompressed chunk the records are walked by the package's own loop
+    (McapFile._messages), not by the library: on chunks with records of undefined opcodes
+    between the messages (and on uniform chunks, its stride path) it reads what the
+    library's breakup_chunk reads."""
+    rng = np.random.default_rng(seed)
+    recs, msgs = _inner_records(rng, int(rng.integers(1, 60)), uniform=seed % 3 == 0)
+    f = _chunk_file(tmp_path / 'u.mcap', b''.join(recs))
+    lib = _library_chunk(f)
+    assert lib == [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data)
+                   for m in msgs]
+    assert _ours_chunk(f) == lib
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_in_chunk_loop_refuses_a_cut_record_the_library_may_read_short(tmp_path, seed):
+    """A chunk whose last record is cut (its length runs past the chunk, or fewer than the 9
+    bytes of a record head are left). The package refuses it, naming the chunk. The
+    library's breakup_chunk fails on a cut head or fixed field, but returns a cut-off
+    Message's remaining bytes as its data, and skips a cut-off unknown record, silently."""
+    rng = np.random.default_rng(100 + seed)
+    recs, msgs = _inner_records(rng, int(rng.integers(2, 30)), uniform=seed % 4 == 0)
+    whole = b''.join(recs)
+    last = len(recs[-1])
+    cut = len(whole) - last + int(rng.integers(1, last))      # inside the last record
+    f = _chunk_file(tmp_path / 'c.mcap', whole[:cut])
+    try:
+        lib = _library_chunk(f)
+    except (struct.error, EndOfFile, ValueError):
+        lib = None
+    if lib is not None:           # the library read it: every message but the last intact
+        want = [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data)
+                for m in msgs]
+        assert lib[:len(msgs) - 1] == want[:-1]
+        assert len(lib) == len(msgs) and len(lib[-1][4]) < len(msgs[-1].data)
+    with pytest.raises(BagFormatError, match=r'chunk at byte \d+'):
+        _ours_chunk(f)
+    assert_one_line_error(run_cli('info', f), 'c.mcap', 'chunk at byte')
+
+
 def test_corrupt_unchunked_file_with_a_data_crc_is_detected(tmp_path):
     msgs = _messages(20)
     f = _write_library(tmp_path / 'crc.mcap', msgs, chunked=False, data_crc=True)
@@ -273,7 +363,7 @@ def test_service_events_are_listed_as_services(tmp_path):
     f = _write_library(tmp_path / 'srv.mcap', msgs, type_names={
         '/add_two_ints/_service_event': 'example_interfaces/srv/AddTwoInts_Event'})
     with BagReader(f) as r:
-        assert list(r.topics) == ['/chatter'] and list(r.services) == [
+        assert [t.name for t in r.topics] == ['/chatter'] and [t.name for t in r.services] == [
             '/add_two_ints/_service_event']
     p = run_cli('info', f, env=UTC)
     assert p.returncode == 0, p.stderr
@@ -282,13 +372,16 @@ def test_service_events_are_listed_as_services(tmp_path):
     assert [ln for ln in lines if 'Topic:' in ln] == [
         'Topic information: Topic: /chatter | Type: std_msgs/msg/String | Count: 6 | '
         'Serialization Format: cdr']
-    assert lines[-2:] == [
+    assert lines[-3:] == [     # and the blank line Jazzy ends with when it lists services
         'Service:           1',
         'Service information: Service: /add_two_ints | Type: '
-        'example_interfaces/srv/AddTwoInts | Event Count: 6 | Serialization Format: cdr']
+        'example_interfaces/srv/AddTwoInts | Event Count: 6 | Serialization Format: cdr', '']
+    assert p.stdout.endswith('cdr\n\n')
 
 
-def test_start_and_duration_come_from_the_data_not_the_statistics(tmp_path):
+def test_one_file_shows_its_statistics_record_and_warns_where_the_messages_differ(tmp_path):
+    """As rosbag2's MCAP plugin, info shows a file's Statistics record (here overwritten with
+    start 5 and end 7); one warning line gives the messages' own start and duration."""
     msgs = _messages(30, t0=1_700_000_000_000_000_000)
     f = _write_library(tmp_path / 'stats.mcap', msgs)
     data = bytearray(f.read_bytes())
@@ -306,8 +399,13 @@ def test_start_and_duration_come_from_the_data_not_the_statistics(tmp_path):
     p = run_cli('info', g, env=UTC)
     assert p.returncode == 0, p.stderr
     dur = msgs[-1][1] - msgs[0][1]
-    assert f'Duration:          {dur // 10**9}.{dur % 10**9:09d}s' in p.stdout
-    assert 'Start:             Nov 14 2023 22:13:20.000000000 (1700000000.000000000)' in p.stdout
+    assert 'Duration:          0.000000002s\n' in p.stdout
+    assert 'Start:             Jan  1 1970 00:00:00.000000005 (0.000000005)\n' in p.stdout
+    (line,) = p.stderr.splitlines()
+    assert f'starting_time 5 ns (the messages: {msgs[0][1]} ns)' in line, line
+    assert f'duration 2 ns (the messages: {dur} ns)' in line, line
+    with BagReader(g) as r:     # process and play read the messages themselves
+        assert r.time_range() == (msgs[0][1], msgs[-1][1])
 
 
 def _meta_yaml(version, files, topic='/setpoint', count=30, qos_depth=10):
@@ -416,13 +514,20 @@ def test_metadata_listing_a_file_twice_reads_it_once(tmp_path):
 
 
 def test_rosbag2_compressed_bags_are_refused_in_one_line(tmp_path):
+    """process refuses a compressed bag in one line; info prints its metadata.yaml, as
+    Jazzy does (it does not open the files), and says it did not check them."""
     stamps, state = general_setpoints(10)
     bag = write_setpoint_bag(tmp_path / 'z', stamps, state)
     text = _meta_yaml(9, ['z_0.mcap']).replace("compression_format: ''",
                                                 'compression_format: zstd').replace(
         "compression_mode: ''", 'compression_mode: FILE')
     (bag / 'metadata.yaml').write_text(text)
-    assert_one_line_error(run_cli('info', bag), 'compressed bag', "'zstd'", "'FILE'")
+    assert_one_line_error(run_cli('process', bag, '-o', tmp_path / 'o'), 'compressed bag',
+                          "'zstd'", "'FILE'")
+    p = run_cli('info', bag)
+    assert p.returncode == 0 and 'Messages:          30\n' in p.stdout
+    (line,) = p.stderr.splitlines()
+    assert 'not checked' in line and 'compressed bag' in line and "'zstd'" in line
 
 
 def test_metadata_paths_outside_the_bag_are_refused(tmp_path):
@@ -578,7 +683,7 @@ def test_channels_first_defined_inside_later_chunks(tmp_path):
         w.finish()
     got, r = _ours(f)
     assert got == msgs
-    assert {n: t.message_count for n, t in r.topics.items()} == {'/a': 20, '/b': 20}
+    assert {t.name: t.message_count for t in r.topics} == {'/a': 20, '/b': 20}
     assert _ours(f, ['/b'])[0] == [m for m in msgs if m[0] == '/b']
 
 

@@ -2,16 +2,22 @@
 Message records of each chunk in bulk with numpy.
 
 What the ``mcap`` library does here (``mcap.stream_reader``, ``mcap.reader``,
-``mcap.records``): the magic, every record other than Message (Header, Footer, the summary,
-Schema, Channel, Chunk, Chunk Index, Statistics, Metadata, Data End), chunk decompression and
-the chunk and data-section CRCs, skipping records it does not know, and noticing a file that
-ends in the middle of a record.
+``mcap.records``): the magic; the records of the file's top level (Header, Footer, the
+summary, Chunk, Chunk Index, Statistics, Metadata, Data End, and Schema, Channel and Message
+records outside chunks), where its ``StreamReader`` skips records of opcodes it does not know
+and notices a record cut off by the end of the file; chunk decompression and the chunk and
+data-section CRCs; and parsing each Schema and Channel record found inside a chunk
+(``Schema.read``, ``Channel.read``).
 
-What this module does itself: it finds the Message records inside a decompressed chunk and
-reads their fixed 31-byte heads (channel, sequence, log time, publish time) for all of a chunk's
-messages at once with numpy. The library would build one Python object per message, about 26
-times slower. A chunk whose messages all have the same size, the usual case for a recorded
-setpoint topic, is checked and read without a Python loop.
+What this module does itself: it walks the records inside a decompressed chunk (its own loop,
+:meth:`McapFile._messages`, not the library's ``breakup_chunk``): it skips records of opcodes
+it does not know, refuses a record whose length runs past the chunk or a chunk that ends
+inside a record head (the library's loop would return a cut-off Message's remaining bytes as
+its data), and reads the fixed 31-byte heads of the Message records (channel, sequence, log
+time, publish time) for all of a chunk's messages at once with numpy, instead of one Python
+object per message (``bench/bench_bag.py`` measures the ratio). A chunk whose messages all
+have the same size, the usual case for a recorded setpoint topic, is checked and read without
+a Python loop.
 
 :class:`McapFile` opens one file:
 
@@ -35,6 +41,7 @@ from __future__ import annotations
 import io
 import os
 import struct
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
@@ -61,6 +68,8 @@ corruption instead of an allocation."""
 LOOSE_BATCH = 4096
 """Messages outside chunks (an unchunked file) are grouped into batches of this many."""
 SERVICE_EVENT_SUFFIX = '/_service_event'
+ROSBAG2_RECORDS = 64
+"""How many ``rosbag2`` Metadata records of a file are kept (the last ones count)."""
 
 _MESSAGE_HEAD = np.dtype([('op', 'u1'), ('len', '<u8'), ('channel', '<u2'), ('seq', '<u4'),
                           ('log', '<u8'), ('pub', '<u8')])
@@ -76,8 +85,9 @@ _NO_TOPIC = np.uint16(0xFFFF)
 class MessageArrays:
     """A batch of messages in log-time order.
 
-    ``channel`` (uint16), ``sequence`` (uint32), ``log_time`` and ``publish_time`` (int64,
-    ns), ``offset`` and ``size`` (int64) locate each message's data in ``buf``. From
+    ``channel`` (uint16), ``sequence`` (uint32), ``log_time`` and ``publish_time`` (uint64
+    ns, as MCAP stores them: 2^64 - 1 is a legal time and sorts last), ``offset`` and ``size``
+    (int64) locate each message's data in ``buf``. From
     :class:`McapFile` the channel ids are the file's; from :class:`BagReader` they are the
     bag's topic ids (``BagReader.topic_names``).
     """
@@ -125,8 +135,9 @@ class MessageArrays:
 
 def _empty_arrays(buf: bytes = b'') -> MessageArrays:
     z = np.empty(0, dtype=np.int64)
+    t = np.empty(0, dtype=np.uint64)
     return MessageArrays(buf, np.empty(0, dtype=np.uint16), np.empty(0, dtype=np.uint32),
-                         z, z, z, z)
+                         t, t, z, z)
 
 
 def _sorted(arrays: MessageArrays) -> MessageArrays:
@@ -204,6 +215,14 @@ class McapFile:
         self.chunks: list[ChunkRef] = []
         self.loose: list[MessageArrays] = []
         self.metadata: dict[str, dict] = {}
+        self.rosbag2_records: deque[dict] = deque(maxlen=ROSBAG2_RECORDS)
+        """The ``rosbag2`` Metadata records in file (summary index) order, the last
+        :data:`ROSBAG2_RECORDS` of them."""
+        self.summary = None
+        """The summary section as the ``mcap`` library reads it (None: none readable)."""
+        self.channel_pos: dict[int, tuple[int, int]] = {}
+        """Where each channel's first Channel record was met: (file offset, -1) at the top
+        level, (chunk offset, offset inside the chunk) inside a chunk."""
         self.statistics: Statistics | None = None
         self.profile = ''
         self.library = ''
@@ -298,6 +317,7 @@ class McapFile:
             return False
         if summary is None:
             return False
+        self.summary = summary
         end = footer.summary_start
         bad = [ci for ci in summary.chunk_indexes
                if not 0 < ci.chunk_start_offset < ci.chunk_start_offset + ci.chunk_length <= end]
@@ -319,7 +339,7 @@ class McapFile:
         try:
             self._fh.seek(0)
             for rec in SeekingReader(self._fh, record_size_limit=RECORD_LIMIT).iter_metadata():
-                self.metadata[rec.name] = dict(rec.metadata)
+                self._add_metadata(rec)
         except (McapError, struct.error, ValueError, UnicodeDecodeError, StopIteration):
             self._warn('unreadable MCAP metadata records; ignored')
         return True
@@ -363,13 +383,14 @@ class McapFile:
                 self.schemas.setdefault(rec.id, rec)
             elif isinstance(rec, Channel):
                 self.channels.setdefault(rec.id, rec)
+                self._seen_channel(rec.id, (pos, -1))
             elif isinstance(rec, Message):
                 loose.append(rec)
                 if len(loose) >= LOOSE_BATCH:
                     self._add_loose(loose)
                     loose = []
             elif isinstance(rec, Metadata):
-                self.metadata[rec.name] = dict(rec.metadata)
+                self._add_metadata(rec)
             elif isinstance(rec, Statistics):
                 self.statistics = rec
             elif isinstance(rec, Footer):
@@ -387,8 +408,8 @@ class McapFile:
             b''.join(m.data for m in msgs),
             np.array([m.channel_id for m in msgs], dtype=np.uint16),
             np.array([m.sequence for m in msgs], dtype=np.uint32),
-            np.array([m.log_time for m in msgs], dtype=np.uint64).astype(np.int64),
-            np.array([m.publish_time for m in msgs], dtype=np.uint64).astype(np.int64),
+            np.array([m.log_time for m in msgs], dtype=np.uint64),
+            np.array([m.publish_time for m in msgs], dtype=np.uint64),
             offsets, sizes))
         k = len(self.loose)
         self.loose.append(arrays)
@@ -453,7 +474,17 @@ class McapFile:
             st.add(arrays)
         return arrays
 
-    def _register(self, op: int, body: bytes, where: int) -> None:
+    def _add_metadata(self, rec: Metadata) -> None:
+        self.metadata[rec.name] = dict(rec.metadata)
+        if rec.name == 'rosbag2':
+            self.rosbag2_records.append(dict(rec.metadata))
+
+    def _seen_channel(self, cid: int, where: tuple[int, int]) -> None:
+        old = self.channel_pos.get(cid)
+        if old is None or where < old:
+            self.channel_pos[cid] = where
+
+    def _register(self, op: int, body: bytes, where: int, inner: int = 0) -> None:
         try:
             stream = ReadDataStream(io.BytesIO(body))
             if op == Opcode.SCHEMA:
@@ -462,6 +493,7 @@ class McapFile:
             else:
                 c = Channel.read(stream)
                 self.channels.setdefault(c.id, c)
+                self._seen_channel(c.id, (where, inner))
         except (McapError, struct.error, ValueError, UnicodeDecodeError) as err:
             raise self._err(f'corrupt MCAP: bad {Opcode(op).name.title()} record in the chunk '
                             f'at byte {where}') from err
@@ -501,7 +533,7 @@ class McapFile:
                             break
                 singles.append(pos)
             elif op == schema or op == channel:
-                self._register(op, raw[pos + _FRAME:nxt], where)
+                self._register(op, raw[pos + _FRAME:nxt], where, pos)
             pos = nxt
         if block is not None:     # the first Message and every record after it: one size
             first, stride, heads = block
@@ -514,7 +546,7 @@ class McapFile:
             return _empty_arrays(raw)
         size = heads['len'].astype(np.int64) - (_MESSAGE_HEAD.itemsize - _FRAME)
         return MessageArrays(raw, heads['channel'].copy(), heads['seq'].copy(),
-                             heads['log'].astype(np.int64), heads['pub'].astype(np.int64),
+                             heads['log'].astype(np.uint64), heads['pub'].astype(np.uint64),
                              start + _MESSAGE_HEAD.itemsize, size)
 
     def stats(self) -> _Stats:
@@ -601,7 +633,9 @@ class BagReader:
     """A rosbag2 bag (see the module docstring). Raises :class:`BagNotFoundError` or
     :class:`BagFormatError`. :attr:`warnings` holds one line per damage stepped over."""
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, metadata: layout.BagMetadata | None = None):
+        """``metadata``: the bag directory's ``metadata.yaml`` when the caller has read it
+        already (it is read here otherwise)."""
         self.path = Path(path)
         self.metadata: layout.BagMetadata | None = None
         self.warnings: list[str] = []
@@ -609,7 +643,7 @@ class BagReader:
             raise BagNotFoundError(f'{self.path}: no such bag (no file or directory)')
         if self.path.is_dir():
             if (self.path / layout.METADATA_NAME).is_file():
-                self.metadata = layout.read_metadata(self.path)
+                self.metadata = metadata or layout.read_metadata(self.path)
                 if self.metadata.storage_identifier not in ('mcap', ''):
                     raise BagFormatError(
                         f'{self.path}: storage {cut(self.metadata.storage_identifier)!r} is '
@@ -663,33 +697,62 @@ class BagReader:
 
     # -- topics ------------------------------------------------------------------------------
     def _build_topics(self) -> None:
-        meta = {t.name: t for t in self.metadata.topics} if self.metadata else {}
+        """One :class:`TopicInfo` per (name, type): two channels of one topic name with two
+        types stay two topics (rosbag2 lists MCAP channels that way), channels of one name and
+        type in several files are one. ``metadata.yaml``'s entries come first, in its order."""
         old = getattr(self, '_all', {})
-        self._all: dict[str, TopicInfo] = dict(old)   # known topics keep their ids
-        for name, m in meta.items():
-            if name in old:
-                continue
-            self._all[name] = TopicInfo(name, m.type, m.serialization_format,
-                                        m.offered_qos_profiles, m.type_description_hash,
-                                        reader=self)
+        self._all: dict[tuple[str, str], TopicInfo] = dict(old)   # known topics keep ids
+        if self.metadata:
+            for m in self.metadata.topics:
+                key = (m.name, m.type)
+                if key not in self._all:
+                    self._all[key] = TopicInfo(m.name, m.type, m.serialization_format,
+                                               m.offered_qos_profiles, m.type_description_hash,
+                                               reader=self)
         self._luts: list[np.ndarray] = []
-        present = set()
+        index = {k: i for i, k in enumerate(self._all)}
+        self._names: dict[str, list[tuple[str, str]]] = {}
+        for k in self._all:
+            self._names.setdefault(k[0], []).append(k)
         for f in self.files:
             lut = np.full(65536, _NO_TOPIC, dtype=np.uint16)
             for cid, ch in sorted(f.channels.items()):
-                info = self._all.get(ch.topic)
-                if info is None:
-                    schema = f.schemas.get(ch.schema_id)
-                    info = self._all[ch.topic] = TopicInfo(
-                        ch.topic, schema.name if schema else '', ch.message_encoding,
-                        _channel_qos(ch), ch.metadata.get('topic_type_hash', ''), reader=self)
-                present.add(ch.topic)
-                lut[cid] = list(self._all).index(ch.topic)
+                schema = f.schemas.get(ch.schema_id)
+                key = self._channel_key(ch.topic, schema.name if schema else '')
+                if key not in self._all:
+                    self._all[key] = TopicInfo(
+                        ch.topic, key[1], ch.message_encoding, _channel_qos(ch),
+                        ch.metadata.get('topic_type_hash', ''), reader=self)
+                    index[key] = len(index)
+                    self._names.setdefault(key[0], []).append(key)
+                lut[cid] = index[key]
             self._luts.append(lut)
+        if len(self._all) >= int(_NO_TOPIC):
+            raise BagFormatError(f'{self.path}: {len(self._all)} topics (names and types); at '
+                                 f'most {int(_NO_TOPIC) - 1} are read')
+        self._by_name: dict[str, list[TopicInfo]] = {}
         for k, info in enumerate(self._all.values()):
             info.id = k
-        self.topic_names = list(self._all)
-        self._by_key = {_absolute(n): n for n in self._all}
+            self._by_name.setdefault(_absolute(info.name), []).append(info)
+        self.topic_names = [info.name for info in self._all.values()]
+
+    def _channel_key(self, topic: str, type_name: str) -> tuple[str, str]:
+        """The (name, type) a channel belongs to: its own, or a known topic of that name whose
+        type is the same once normalised (``pkg/Type`` = ``pkg/msg/Type``); a channel without
+        a schema joins the one known topic of its name."""
+        key = (topic, type_name)
+        if key in self._all:
+            return key
+        same = self._names.get(topic, ())
+        if not type_name:
+            return same[0] if len(same) == 1 else key
+        for k in same:
+            try:
+                if _normalized_type(k[1]) == _normalized_type(type_name):
+                    return k
+            except ValueError:
+                continue
+        return key
 
     def _count(self) -> None:
         if self._counted:
@@ -702,38 +765,40 @@ class BagReader:
         for info in self._all.values():
             info.count = 0
         self.start_ns = self.end_ns = None
+        infos = list(self._all.values())
         for f, lut, st in zip(self.files, self._luts, stats):
             for cid, n in st.counts.items():
                 tid = int(lut[cid])
                 if tid == _NO_TOPIC:
                     raise f._err(f'corrupt MCAP: {n} message(s) on channel {cid}, which no '
                                  'Channel record defines')
-                self._all[self.topic_names[tid]].count += n
+                infos[tid].count += n
             for t in (st.start, st.end):
                 if t is not None:
                     self.start_ns = t if self.start_ns is None else min(self.start_ns, t)
                     self.end_ns = t if self.end_ns is None else max(self.end_ns, t)
 
-    def declared_topics(self) -> dict[str, TopicInfo]:
+    def declared_topics(self) -> list[TopicInfo]:
         """The topics without the service-event topics, without reading the messages
         (``message_count`` is filled only once :attr:`topics` was asked for)."""
-        return {n: t for n, t in self._all.items() if not t.is_service_event}
+        return [t for t in self._all.values() if not t.is_service_event]
 
     @property
-    def all_topics(self) -> dict[str, TopicInfo]:
-        """Every topic, service-event topics included, with counts from the messages."""
+    def all_topics(self) -> list[TopicInfo]:
+        """Every topic (one per name and type), service-event topics included, with counts
+        from the messages."""
         self._count()
-        return dict(self._all)
+        return list(self._all.values())
 
     @property
-    def topics(self) -> dict[str, TopicInfo]:
+    def topics(self) -> list[TopicInfo]:
         """The topics without the service-event topics, with counts from the messages."""
-        return {n: t for n, t in self.all_topics.items() if not t.is_service_event}
+        return [t for t in self.all_topics if not t.is_service_event]
 
     @property
-    def services(self) -> dict[str, TopicInfo]:
+    def services(self) -> list[TopicInfo]:
         """The service-event topics."""
-        return {n: t for n, t in self.all_topics.items() if t.is_service_event}
+        return [t for t in self.all_topics if t.is_service_event]
 
     def time_range(self) -> tuple[int, int]:
         """(first, last) log time of all messages, ns ((0, 0) for none)."""
@@ -742,13 +807,13 @@ class BagReader:
             return 0, 0
         return self.start_ns, self.end_ns
 
-    def expected_count(self, name: str) -> int:
+    def expected_count(self, topic: 'TopicInfo | str') -> int:
         """The count of a topic from ``metadata.yaml`` or the MCAP statistics, without reading
         the messages (for a progress bar; 0 when unknown)."""
-        info = self._all[self.topic(name).name]
+        info = topic if isinstance(topic, TopicInfo) else self.topic(topic)
         if self.metadata:
             for t in self.metadata.topics:
-                if t.name == info.name:
+                if (t.name, t.type) == (info.name, info.type):
                     return t.message_count
         total = 0
         for f, lut in zip(self.files, self._luts):
@@ -757,20 +822,30 @@ class BagReader:
                              if cid < 65536 and int(lut[cid]) == info.id)
         return total
 
+    def topics_named(self, name: str) -> list[TopicInfo]:
+        """The topics (one per type) of the name ``name`` (``/x`` and ``x`` are the same)."""
+        return list(self._by_name.get(_absolute(name), []))
+
     def topic(self, name: str, type_name: str | None = None) -> TopicInfo:
         """The topic ``name``; ``/x`` and ``x`` name the same topic whichever way it was
-        recorded. Checks its type if given."""
-        key = self._by_key.get(_absolute(name))
-        if key is None:
+        recorded. With ``type_name``, the topic of that name and type; without, the name must
+        have one type in the bag (:class:`TopicError` naming the types otherwise)."""
+        found = self.topics_named(name)
+        if not found:
             have = ', '.join(f'{t.name} ({t.type}, {t.message_count})'
-                             for t in self.topics.values()) or 'none'
+                             for t in self.topics) or 'none'
             raise TopicError(f'{self.path}: no topic {_absolute(cut(name))} in the bag; its '
                              f'topics: {cut(have, 1000)}')
-        info = self._all[key]
-        if type_name is not None and info.type != type_name:
-            raise TopicError(f'{self.path}: topic {info.name} has type {info.type}, expected '
-                             f'{type_name}')
-        return info
+        if type_name is not None:
+            for info in found:
+                if info.type == type_name:
+                    return info
+            raise TopicError(f'{self.path}: topic {found[0].name} has type '
+                             f'{_types_text(found)}, expected {type_name}')
+        if len(found) > 1:
+            raise TopicError(f'{self.path}: topic {found[0].name} carries {len(found)} types '
+                             f'in the bag: {_types_text(found, counts=True)}')
+        return found[0]
 
     # -- messages ----------------------------------------------------------------------------
     def _load(self, ref: ChunkRef) -> MessageArrays:
@@ -793,16 +868,17 @@ class BagReader:
         return MessageArrays(arrays.buf, tid, arrays.sequence, arrays.log_time,
                              arrays.publish_time, arrays.offset, arrays.size)
 
-    def iter_chunks(self, topics: Sequence[str] | None = None
+    def iter_chunks(self, topics: 'Sequence[str | TopicInfo] | None' = None
                     ) -> Iterator[tuple[McapFile | None, MessageArrays]]:
-        """Batches of messages of the given topics (all if None) in log-time order across
-        files and chunks: ``(file, arrays)``, ``file`` None for a batch merged from several
-        files; ``arrays.channel`` holds topic ids (:attr:`topic_names`)."""
+        """Batches of messages of the given topics (all if None; a name must have one type,
+        a :class:`TopicInfo` names one type) in log-time order across files and chunks:
+        ``(file, arrays)``, ``file`` None for a batch merged from several files;
+        ``arrays.channel`` holds topic ids (:attr:`topic_names`)."""
         want = None
         if topics is not None:
             want = np.zeros(65536, dtype=bool)
             for t in topics:
-                want[self.topic(t).id] = True
+                want[(t if isinstance(t, TopicInfo) else self.topic(t)).id] = True
         refs = []
         for f, lut in zip(self.files, self._luts):
             for ref in f.chunks:
@@ -842,7 +918,7 @@ class BagReader:
             else:
                 out, rest = [], []
                 for p in pending:
-                    k = int(np.searchsorted(p.log_time, horizon, side='left'))
+                    k = int(np.searchsorted(p.log_time, np.uint64(horizon), side='left'))
                     if k == len(p):
                         out.append(p)
                     else:
@@ -855,7 +931,7 @@ class BagReader:
             src = self.files[refs[0].file] if len(self.files) == 1 else None
             yield src, _concat(out)
 
-    def iter_messages(self, topics: Sequence[str] | None = None
+    def iter_messages(self, topics: 'Sequence[str | TopicInfo] | None' = None
                       ) -> Iterator[tuple[str, int, int, bytes]]:
         """(topic, log_time, publish_time, data) in log-time order across files and
         chunks."""
@@ -866,6 +942,21 @@ class BagReader:
                                            arrays.publish_time.tolist(),
                                            arrays.offset.tolist(), arrays.size.tolist()):
                 yield names[cid], log, pub, buf[o:o + n]
+
+
+def _types_text(found: list, counts: bool = False) -> str:
+    return ', '.join(f'{t.type or "(no schema)"}' + (f' ({t.message_count} messages)'
+                                                      if counts else '') for t in found)
+
+
+def _normalized_type(type_name: str) -> str:
+    """``pkg/Type`` and ``pkg/msg/Type`` as one spelling (no lookup: names are compared)."""
+    parts = type_name.split('/')
+    if len(parts) == 2:
+        return f'{parts[0]}/msg/{parts[1]}'
+    if len(parts) == 3:
+        return type_name
+    raise ValueError(type_name)
 
 
 def _channel_qos(ch: Channel) -> list:
