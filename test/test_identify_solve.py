@@ -69,14 +69,12 @@ def test_consistent_fit_keeps_a_point_mass_physical_and_the_unseen_at_the_prior(
     prior = np.array([1.0, 0.0, 1.0, 0.0])
     ls, *_ = np.linalg.lstsq(W, y, rcond=None)
     assert ls[1] ** 2 > ls[0] * prior[2]  # least squares with the prior's s: not a body
-    fit = solve.consistent_fit(W, y, prior, [body], names, 3, tolerance=1e-9, margin=1e-6)
+    fit = solve.consistent_fit(W, y, prior, [body], names, 3, margin=1e-6)
     P = body.matrix(fit.theta)
     assert np.linalg.eigvalsh(P)[0] >= 0.9e-6
     # the constraint needs s >= h^2 / m: s moves off the prior only as far as it must
     assert fit.theta[2] == pytest.approx(fit.theta[1] ** 2 / fit.theta[0], rel=1e-3)
-    # the fit may lose at most 1e-9 of the data's energy (and of the best residual, here 0)
-    # for the prior: no parameter moves by more than that energy over the data's weakest
-    # singular value
-    bound = np.sqrt(1e-9 * (y @ y)) / np.linalg.svd(W[:, [0, 1, 3]], compute_uv=False)[-1]
-    assert abs(fit.theta[3] - 0.5) < bound, (fit.theta, bound)
-    assert abs(fit.theta[0] - 1.0) < bound and abs(fit.theta[1] - 3.0) < bound
+    # the seen parameters are the data's (the constraint is met through the unseen s, so the
+    # best consistent residual is 0): to the solver's tolerance (1e-10 on the unit-scaled
+    # problem), not bent toward the prior
+    np.testing.assert_allclose(fit.theta[[0, 1, 3]], truth[[0, 1, 3]], rtol=0, atol=1e-8)
