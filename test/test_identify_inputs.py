@@ -13,7 +13,7 @@ from hybrid_robot_dynamics.dynamics import inverse_dynamics
 from hybrid_robot_dynamics.identification.synthetic import varied_robot
 from hybrid_robot_dynamics.interface import ACTUATOR_NAMES
 from hybrid_robot_dynamics.model import default_model
-from hybrid_robot_dynamics.trajectories import state_from_task
+from hybrid_robot_dynamics.trajectories import scenario_state, state_from_task
 
 
 @pytest.fixture(scope='module')
@@ -105,6 +105,18 @@ def test_a_motion_that_excites_too_little(tmp_path, capsys):
     for k in range(3):
         assert f'inertia.upper_platform_diagonal[{k}]' in line, line
         assert f'inertia.upper_platform_products[{k}]' in line, line
+
+
+@pytest.mark.parametrize('scenario', ['general', 'vertical_yaw', 'x_roll'])
+def test_the_papers_scenarios_excite_too_little(tmp_path, capsys, scenario):
+    """3 s each: a fit from one of them would mispredict other motions by 4-44 %."""
+    robot = varied_robot(default_model())
+    t = np.arange(3001) * 1e-3
+    res = inverse_dynamics(robot, scenario_state(scenario, t, robot.h))
+    st = T0_NS + np.round(t * 1e9).astype(np.int64)
+    bag = write_bag(tmp_path / 'bag', st, res.displacement, res.velocity, res.force)
+    line = _refused(tmp_path, capsys, bag)
+    assert 'excites too little' in line and 'at most 1e+04' in line, line
 
 
 def test_strokes_outside_the_cylinder(tmp_path, capsys, data):

@@ -47,7 +47,9 @@ class Options:
     ``filter_order``: Butterworth order of both (each run forward and backward);
     ``decimated_rate_hz``: rate of the observations; ``trim_s``: left out at both ends of
     each segment; ``min_segment_s``: shorter segments are left out; ``max_condition``: the
-    largest condition number of the weighted base regressor (unit columns) accepted;
+    largest condition number of the weighted base regressor (unit columns) accepted (the
+    excitation reaches 1.5e3-6e3; the paper's 3 s scenarios 3e4-5e4, and a fit from one of
+    them mispredicts other motions by 4-44 %);
     ``margin_kg``: smallest eigenvalue each body's scaled pseudo-inertia matrix keeps."""
 
     stroke_cutoff_hz: float = 20.0
@@ -56,7 +58,7 @@ class Options:
     decimated_rate_hz: float = 100.0
     trim_s: float = 0.25
     min_segment_s: float = 1.0
-    max_condition: float = 1e5
+    max_condition: float = 1e4
     margin_kg: float = 1e-6
 
     def check(self) -> None:

@@ -196,8 +196,17 @@ def consistent_fit(W: np.ndarray, y: np.ndarray, prior: np.ndarray, bodies: Sequ
         fixed = seen.T @ D1
         second = cp.Problem(cp.Minimize(cp.sum_squares(unseen.T @ D)),
                             constraints + [seen.T @ D == fixed])
-        D1 = _solve(cp, second, D, 'prior')
-        status = 'data, then the prior'
+        try:
+            D2 = _solve(cp, second, D, 'prior')
+        except SolverError as err:
+            D2, status = None, f'data (the step toward the prior failed: {err.reason})'
+        if D2 is not None:
+            worse = np.sum((R @ D2) ** 2) - np.sum((R @ D1) ** 2)
+            ok = min(b.min_eigenvalue(theta_ls + S * D2) for b in bodies) >= 0.0
+            if ok and worse <= 1e-6 * float(np.sum((R @ D1) ** 2)) + 1e-9:
+                D1, status = D2, 'data, then the prior'
+            else:  # an inaccurate second step: the first step's solution is kept
+                status = 'data (the step toward the prior was inaccurate: not taken)'
     seconds = time.perf_counter() - t0
     theta = theta_ls + S * D1
     eig = {b.name: b.min_eigenvalue(theta) for b in bodies}
