@@ -40,7 +40,7 @@ EPILOG = ('Prints a table and ends with one JSON line: max_position_error_m, '
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``closed-loop`` verb on ``subparsers`` (of the package's CLI)."""
-    from ..trajectories import SCENARIOS
+    from ..verbs.motion import add_motion_args
 
     p = subparsers.add_parser(
         'closed-loop', help='the simulated robot (MuJoCo) tracking a scenario',
@@ -48,7 +48,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     'references into the actuator PD plus feedforward (closed loop), or the '
                     'library\'s forces alone (--open-loop), or forces from a CSV (--forces).',
         epilog=EPILOG)
-    p.add_argument('--scenario', required=True, choices=sorted(SCENARIOS))
+    add_motion_args(p)
     p.add_argument('--params', metavar='FILE',
                    help='ROS 2 params file for both the controller\'s model and the plant '
                         '(default: the paper\'s robot)')
@@ -71,7 +71,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                            'other columns ignored except tau_lock), interpolated linearly')
     p.add_argument('--rate', type=float, default=1000.0,
                    help='control rate, Hz (closed loop; also the recording rate) (1000)')
-    p.add_argument('--duration', type=float, default=3.0, help='simulated time, s (3.0)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='simulated time, s (3.0; excitation: two periods)')
     p.add_argument('--csv', metavar='OUT.csv', help='write the time series')
     p.add_argument('--plot', metavar='OUT.png', help='plot stroke and platform errors')
     p.set_defaults(func=run)
@@ -138,6 +139,8 @@ def _prepare(args):
     from ..model import build_model
     from .builder import sim_settings
     from .controller import controller_gains
+    from ..trajectories import EXCITATION, PERIOD_S
+    from ..verbs.motion import motion_from_args
     from .loop import closed_loop, forces_loop, open_loop, plan_run, read_forces_csv
     from .plant import Plant
 
@@ -161,11 +164,16 @@ def _prepare(args):
         gains_over['max_effort'] = [args.max_effort]
     gains = controller_gains(gains_over)
     settings = sim_settings(sim_over)
+    if args.duration is None:  # the motion's own: 3 s, or two periods of the excitation
+        args.duration = 2 * args.period if args.scenario == EXCITATION else PERIOD_S
     open_loop_run = args.open_loop or args.forces
     plan_run(args.rate, args.duration, settings.timestep,
              'record period' if open_loop_run else 'control period')
     table = read_forces_csv(args.forces) if args.forces else None
     plant = Plant(plant_model, settings)
+    scenario, line = motion_from_args(args, controller_model)
+    if line:
+        print(line)
     if args.open_loop:
         what = 'open loop on the library\'s forces (step midpoints)'
     elif args.forces:
@@ -178,12 +186,11 @@ def _prepare(args):
 
     def run(**out):
         if args.open_loop:
-            r = open_loop(controller_model, plant, args.scenario, args.duration, args.rate,
-                          **out)
+            r = open_loop(controller_model, plant, scenario, args.duration, args.rate, **out)
         elif args.forces:
-            r = forces_loop(table, plant, args.scenario, args.duration, args.rate, **out)
+            r = forces_loop(table, plant, scenario, args.duration, args.rate, **out)
         else:
-            r = closed_loop(controller_model, plant, args.scenario, gains, args.rate,
+            r = closed_loop(controller_model, plant, scenario, gains, args.rate,
                             args.duration, **out)
         return r, plant, title
     return run
