@@ -43,6 +43,18 @@ DOMAIN_ID = int(isolate()['ROS_DOMAIN_ID'])
 START_TIMEOUT_S = 20.0
 """Bound for a node to appear (a Python start with the ROS wheels takes ~0.5-1 s; CI is slow)."""
 
+DEPTH = 1000
+"""Queue depth of the test side's subscriptions (reliable, keep last DEPTH). A subscription
+keeps only the last ``depth`` messages its executor has not taken yet: with the ROS default
+of 10, a test process descheduled for 0.1 s on a busy machine loses outputs of a 100 Hz
+stream, by design of KEEP_LAST, and a count of outputs fails for no fault of the node. 1000
+rides out 10 s at 100 Hz, 1 s at 1 kHz; a test that collects more sets its own depth."""
+
+
+def load() -> str:
+    """The 1, 5 and 15 minute load averages, for failure and skip messages."""
+    return ' '.join(f'{x:.1f}' for x in os.getloadavg())
+
 
 def wait_until(predicate: Callable[[], object], timeout: float, what: str,
                poll: float = 0.002):
@@ -54,7 +66,8 @@ def wait_until(predicate: Callable[[], object], timeout: float, what: str,
         if value:
             return value
         if time.monotonic() > deadline:
-            pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
+            pytest.fail(f'timed out after {timeout:g} s waiting for {what} (load average '
+                        f'{load()})')
         time.sleep(poll)
 
 
@@ -172,6 +185,7 @@ class RosSide:
         self.executor.add_node(self.node)
         self._lock = threading.Condition()
         self.inbox: dict[str, list] = {}
+        self.lost: dict[str, int] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -185,19 +199,32 @@ class RosSide:
                     return
                 raise
 
-    def subscribe(self, msg_type, topic: str, qos=10, key: str | None = None):
+    def subscribe(self, msg_type, topic: str, qos=None, key: str | None = None):
         """Collect every message on ``topic`` into ``inbox[key or topic]`` as
-        ``(monotonic receive time, message)``."""
+        ``(monotonic receive time, message)``. ``qos`` (a depth or a profile) defaults to
+        reliable, keep last :data:`DEPTH`. Messages DDS reports lost on this subscription
+        (a sample the publisher no longer holds when it is asked to resend it) are counted in
+        ``lost[key]``."""
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
         key = key or topic
         with self._lock:
             self.inbox.setdefault(key, [])
+            self.lost.setdefault(key, 0)
 
         def cb(msg, key=key):
             t = time.monotonic()
             with self._lock:
                 self.inbox[key].append((t, msg))
                 self._lock.notify_all()
-        return self.node.create_subscription(msg_type, topic, cb, qos)
+
+        def on_lost(info, key=key):
+            with self._lock:
+                self.lost[key] += info.total_count_change
+        events = SubscriptionEventCallbacks(message_lost=on_lost)
+        return self.node.create_subscription(msg_type, topic, cb,
+                                             DEPTH if qos is None else qos,
+                                             event_callbacks=events)
 
     def count(self, key: str) -> int:
         with self._lock:
@@ -216,7 +243,8 @@ class RosSide:
                 if left <= 0:
                     got = len(self.inbox.get(key, ()))
                     pytest.fail(f'timed out after {timeout:g} s waiting for {n} messages on '
-                                f'{key} (got {got}) {what}')
+                                f'{key} (got {got}; DDS reported {self.lost.get(key, 0)} '
+                                f'lost; load average {load()}) {what}')
                 self._lock.wait(left)
             return [m for _, m in self.inbox[key]]
 
@@ -230,7 +258,9 @@ class RosSide:
                         return m
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    pytest.fail(f'timed out after {timeout:g} s waiting for {what} on {key}')
+                    pytest.fail(f'timed out after {timeout:g} s waiting for {what} on {key} '
+                                f'({len(self.inbox.get(key, ()))} messages from index {start}; '
+                                f'load average {load()})')
                 self._lock.wait(left)
 
     def call(self, future, timeout: float = 10.0, what: str = 'a service response'):
@@ -283,7 +313,8 @@ class Link:
 
     def __init__(self, side):
         self.side = side
-        self.pub = side.node.create_publisher(MultiDOFJointTrajectory, 'setpoint', 10)
+        # as deep as the node's setpoint subscription (keep last 100)
+        self.pub = side.node.create_publisher(MultiDOFJointTrajectory, 'setpoint', 100)
         self.subs = [side.subscribe(Float64MultiArray, 'actuator_forces'),
                      side.subscribe(Float64MultiArray, 'actuator_powers'),
                      side.subscribe(JointState, 'actuator_states'),
