@@ -1,6 +1,14 @@
 """Fuzz: 10,000 random and malformed setpoints (seeded) into the running node. It must not
 crash, every output it publishes must be six finite values, and it must still serve a good
-setpoint afterwards."""
+setpoint afterwards.
+
+Nothing may be lost, so the counts are exact: the node keeps the last 100 setpoints it has not
+taken yet (reliable, keep last 100), so an unpaced stream loses setpoints by design whenever
+the node falls behind (on a busy machine, about half of 10,000 sent at 2 kHz). The test sends
+them in windows of WINDOW, each closed by a good setpoint of its own stamp, and sends the next
+window only once that one's output has arrived: the node has then taken everything before it,
+and a window never overflows its queue. Then the node must have received every setpoint sent,
+and the test every output the node says it published."""
 
 from __future__ import annotations
 
@@ -24,8 +32,8 @@ from ros_helpers import MODEL, SAMPLES, close, diag_value
 
 N_FUZZ = 10_000
 SEED = 20170613
-BATCH = 5
-PAUSE_S = 0.004  # pacing between batches (~2 kHz): the node keeps up, the test stays light
+WINDOW = 90
+"""Fuzz setpoints per window; with its closing setpoint within the node's queue of 100."""
 SPECIALS = (math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -0.0, 0.0, 1e-7, 1.0)
 NAMES = ('lower_platform', 'upper_platform', 'gripper', '', 'Lower_Platform')
 
@@ -106,7 +114,7 @@ def _finite6(values):
 def setup():
     with rh.RosSide('test_node_fuzz') as side:
         proc = rh.Process('inverse_dynamics_node')
-        deep = QoSProfile(depth=N_FUZZ + 100)
+        deep = QoSProfile(depth=N_FUZZ + 1000)
         subs = [side.subscribe(Float64MultiArray, 'actuator_forces', deep),
                 side.subscribe(Float64MultiArray, 'actuator_powers', deep),
                 side.subscribe(JointState, 'actuator_states', deep),
@@ -124,31 +132,78 @@ def setup():
             assert alive, 'the node died during the fuzz test'
 
 
+def _good(sec):
+    return conv.setpoint_message([conv.setpoint_point(*SAMPLES[3], MODEL.h)], 'base_link',
+                                 Time(sec=sec, nanosec=1))
+
+
+def _served(side, msg, start, timeout=rh.WAIT_S):
+    """Wait for the output of the good setpoint ``msg`` on actuator_states from ``start``."""
+    return side.wait_message('actuator_states', lambda m: m.header.stamp == msg.header.stamp,
+                             start, timeout, f'the output of the setpoint stamped '
+                             f'{msg.header.stamp.sec} s')
+
+
+def _counts(side):
+    """(received, accepted, rejected) from the first diagnostics the node stamps after now
+    (the node's clock is this machine's system clock): with nothing sent meanwhile, what it
+    has taken so far (a diagnostics message still in flight from before is passed over)."""
+    now_ns = time.time_ns()
+    diag = side.wait_message(
+        '/diagnostics', lambda m: m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+        > now_ns, 0, 5.0, 'diagnostics stamped after the last output')
+    return tuple(int(diag_value(diag, k)) for k in ('setpoints received',
+                                                    'setpoints accepted', 'rejection count'))
+
+
 def test_fuzz(setup):
     side, proc, pub = setup
     rng = np.random.default_rng(SEED)
     messages = [fuzz_message(rng, k) for k in range(N_FUZZ)]
-    for start in range(0, N_FUZZ, BATCH):
-        for msg in messages[start:start + BATCH]:
-            pub.publish(msg)
-        time.sleep(PAUSE_S)
-        assert proc.alive(), f'the node died after setpoint {start + BATCH}'
-    # still serving: a good setpoint, sent repeatedly until its output arrives (bounded)
-    good = conv.setpoint_message([conv.setpoint_point(*SAMPLES[3], MODEL.h)], 'base_link',
-                                 Time(sec=99999, nanosec=1))
-    for _ in range(50):  # bounded: 50 x 0.2 s
-        pub.publish(good)
+    # a good setpoint gets through (the match is complete on both ends; bounded: 50 x 0.2 s)
+    for i in range(50):
+        first = _good(90_000 + i)
+        pub.publish(first)
         try:
-            st = side.wait_message('actuator_states',
-                                   lambda m: m.header.stamp == good.header.stamp, 0, 0.2, '')
+            _served(side, first, 0, 0.2)
             break
         except pytest.fail.Exception:
             continue
     else:
-        pytest.fail('the node no longer serves a good setpoint after the fuzz')
-    close(st.effort, inverse_dynamics_one(MODEL, *SAMPLES[3]).force, what='after fuzz')
+        pytest.fail(f'no good setpoint got through within 10 s (load average {rh.load()})')
+    rh.wait_until(lambda: side.count('actuator_forces') == side.count('actuator_states'),
+                  rh.WAIT_S, 'the outputs of the first good setpoints')
+    received0, accepted0, rejected0 = _counts(side)
+    n0 = side.count('actuator_forces')
+    windows = 0
+    for start in range(0, N_FUZZ, WINDOW):
+        for msg in messages[start:start + WINDOW]:
+            pub.publish(msg)
+        closing = _good(100_000 + windows)
+        s0 = side.count('actuator_states')
+        pub.publish(closing)
+        windows += 1
+        assert proc.alive(), f'the node died after setpoint {start + WINDOW}'
+        # still serving: the window's good setpoint is computed
+        st = _served(side, closing, s0)
+        close(st.effort, inverse_dynamics_one(MODEL, *SAMPLES[3]).force, what='after fuzz')
+    rh.wait_until(lambda: side.count('actuator_forces') == side.count('actuator_powers')
+                  == side.count('actuator_states'), rh.WAIT_S, 'output counts to agree')
+    received, accepted, rejected = _counts(side)
+    outputs = side.count('actuator_forces') - n0
+    print(f'fuzz: {received - received0} setpoints received, {rejected - rejected0} '
+          f'rejected, {outputs} outputs, load average {rh.load()}')
+    assert received - received0 == N_FUZZ + windows, \
+        f'the node received {received - received0} of {N_FUZZ + windows} setpoints sent ' \
+        f'(windows of {WINDOW + 1}: none may be lost)'
+    assert (accepted - accepted0) + (rejected - rejected0) == N_FUZZ + windows, \
+        f'accepted {accepted - accepted0} + rejected {rejected - rejected0} != received'
+    assert outputs == accepted - accepted0, \
+        f'{outputs} outputs arrived, the node accepted {accepted - accepted0} setpoints ' \
+        f'(DDS reported {side.lost["actuator_forces"]} lost)'
+    assert outputs - windows > 1000, f'only {outputs - windows} outputs for {N_FUZZ} setpoints'
+    assert rejected - rejected0 > N_FUZZ // 4, f'only {rejected - rejected0} rejections'
     forces = side.messages('actuator_forces')
-    assert len(forces) > 1000, f'only {len(forces)} outputs for {N_FUZZ} setpoints'
     for key in ('actuator_forces', 'actuator_powers'):
         bad = [m.data.tolist() for m in side.messages(key) if not _finite6(m.data)]
         assert not bad, f'{key}: {len(bad)} outputs not six finite values, e.g. {bad[0]}'
@@ -158,10 +213,4 @@ def test_fuzz(setup):
     for m in side.messages('actuator_trajectory'):
         for p in m.points:
             assert _finite6(p.positions) and _finite6(p.velocities) and _finite6(p.effort), m
-    d0 = side.count('/diagnostics')  # the next diagnostics (<= 1 s) count everything sent
-    diag = side.wait_message('/diagnostics', lambda m: True, d0, 5.0, 'diagnostics')
-    rejected = int(diag_value(diag, 'rejection count'))
-    received = int(diag_value(diag, 'setpoints received'))
-    print(f'fuzz: {received} setpoints processed, {rejected} rejected, {len(forces)} outputs')
-    assert received >= 0.5 * N_FUZZ, f'only {received} of {N_FUZZ} setpoints reached the node'
-    assert rejected > N_FUZZ // 4, f'only {rejected} rejections counted'
+    assert len(forces) == side.count('actuator_states')
