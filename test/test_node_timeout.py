@@ -9,7 +9,6 @@ import time
 
 import pytest
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 
 import ros_helpers as rh
 from hybrid_robot_dynamics import inverse_dynamics_one
@@ -160,21 +159,18 @@ def test_timeout_below_the_input_period_never_interleaves(link):
     An attempt in which the test's own sends stalled beyond the rule's bound is repeated."""
     set_param(link, 'on_timeout', 'hold_static')
     set_param(link, 'input_timeout_s', 1e-6)
-    # deep enough for the whole stream: the default depth 10 may drop outputs on a busy machine
-    sub = link.side.subscribe(JointState, 'actuator_states', qos=1000, key='states_deep')
     try:
         for attempt in range(3):
             msgs = [link.good(k % len(SAMPLES)) for k in range(150)]
             stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs}
-            # (no link.flush(): the default-depth subscriptions may have dropped some of a
-            # previous attempt's outputs; the deep one is what is checked)
-            s0 = link.side.count('states_deep')
+            s0 = link.side.count('actuator_states')
             d0 = link.side.count('/diagnostics')
             gap = stream(link, msgs, RATE_HZ)
             last = msgs[-1].header.stamp
-            link.side.wait_message('states_deep', lambda m, last=last: m.header.stamp == last,
+            link.side.wait_message('actuator_states',
+                                   lambda m, last=last: m.header.stamp == last,
                                    s0, 10.0, 'the output of the last setpoint of the stream')
-            timed = link.side.inbox['states_deep'][s0:]
+            timed = link.side.inbox['actuator_states'][s0:]
             states = [m for _, m in timed]
             if gap > 0.8 * PERIODS_PER_TIMEOUT / RATE_HZ:
                 continue  # the test's sends stalled: not a live stream by the rule
@@ -204,7 +200,6 @@ def test_timeout_below_the_input_period_never_interleaves(link):
             return
         pytest.fail('the test could not publish a steady 100 Hz stream in 3 attempts')
     finally:
-        link.side.node.destroy_subscription(sub)
         set_param(link, 'input_timeout_s', 0.1)
         set_param(link, 'on_timeout', 'stop')
         time.sleep(0.1)  # let an in-flight hold output arrive
