@@ -5,6 +5,8 @@ the 25 ms watchdog period."""
 from __future__ import annotations
 
 import itertools
+import os
+import signal
 import time
 
 import pytest
@@ -151,6 +153,110 @@ def stream(link, msgs, rate_hz):
         sent.append(time.monotonic())
         link.publish(msg)
     return max(b - a for a, b in itertools.pairwise(sent))
+
+
+def live_stream_outputs(link, msgs, rate_hz, during=None):
+    """Publish ``msgs`` at ``rate_hz`` (``during(i)`` called before the i-th send) and return
+    ``(largest gap between two sends, outputs of the stream in order)``: the actuator_states
+    from the output of the first setpoint to that of the last."""
+    s0 = link.side.count('actuator_states')
+    t0 = time.monotonic()
+    sent = []
+    for i, msg in enumerate(msgs):
+        time.sleep(max(0.0, t0 + i / rate_hz - time.monotonic()))
+        if during is not None:
+            during(i)
+        sent.append(time.monotonic())
+        link.publish(msg)
+    gap = max(b - a for a, b in itertools.pairwise(sent))
+    first, last = msgs[0].header.stamp, msgs[-1].header.stamp
+    link.side.wait_message('actuator_states', lambda m: m.header.stamp == last, s0, 10.0,
+                           'the output of the last setpoint of the stream')
+    states = link.side.messages('actuator_states', s0)
+    begin = next(i for i, m in enumerate(states) if m.header.stamp == first)
+    end = next(i for i, m in enumerate(states) if m.header.stamp == last)
+    return gap, states[begin:end + 1]
+
+
+def assert_only_setpoint_outputs(link, msgs, outputs, gap, what):
+    stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs}
+    where = [i for i, m in enumerate(outputs)
+             if (m.header.stamp.sec, m.header.stamp.nanosec) not in stamps]
+    log = [line for line in link.proc.output()[1].splitlines() if 'no valid setpoint' in line]
+    assert not where, f'{what}: {len(where)} outputs not of a setpoint (static forces) ' \
+        f'within the live stream, at {where[:10]}; largest send gap {gap:.4f} s; load ' \
+        f'average {rh.load()}; node log {log[-3:]}'
+    assert len(outputs) == len(msgs), f'{what}: {len(outputs)} outputs for {len(msgs)} setpoints'
+
+
+@pytest.fixture
+def tiny_timeout(link):
+    """on_timeout hold_static with input_timeout_s 1e-6: the effective timeout is the
+    node's rule alone (10 measured input periods; 0.1 s while unmeasured)."""
+    set_param(link, 'on_timeout', 'hold_static')
+    set_param(link, 'input_timeout_s', 1e-6)
+    yield
+    set_param(link, 'input_timeout_s', 0.1)
+    set_param(link, 'on_timeout', 'stop')
+    time.sleep(0.1)  # let an in-flight hold output arrive
+    link.flush()
+
+
+STALL_S = 0.3
+"""How long the node is stopped (SIGSTOP) in the middle of a 100 Hz stream: 30 input periods,
+as a loaded machine may deschedule it; fewer than the 100 setpoints its queue keeps."""
+
+
+def test_a_stall_of_the_node_is_not_a_gap_of_its_input(link, tiny_timeout):
+    """The node is stopped for STALL_S while its input stays live at 100 Hz: afterwards it
+    takes the setpoints that arrived meanwhile, and neither the stall nor that backlog (30
+    setpoints at once) makes it time out or shrink its measured input period: no static
+    forces within the stream. An attempt in which the test's own sends stalled is repeated."""
+    pid = link.proc.proc.pid
+
+    def stall(i):
+        if i == 60:
+            os.kill(pid, signal.SIGSTOP)
+        elif i == 60 + round(STALL_S * RATE_HZ):
+            os.kill(pid, signal.SIGCONT)
+    for _ in range(3):
+        msgs = [link.good(k % len(SAMPLES)) for k in range(200)]
+        try:
+            gap, outputs = live_stream_outputs(link, msgs, RATE_HZ, stall)
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        if gap > 0.8 * PERIODS_PER_TIMEOUT / RATE_HZ:
+            continue  # the test's sends stalled: not a live stream by the rule
+        assert_only_setpoint_outputs(link, msgs, outputs, gap, 'the node stopped for '
+                                     f'{STALL_S:g} s')
+        return
+    pytest.fail(f'the test could not publish a steady 100 Hz stream in 3 attempts (load '
+                f'average {rh.load()})')
+
+
+def test_a_burst_does_not_shrink_the_measured_period(link, tiny_timeout):
+    """A live stream whose first 10 setpoints come at once (a sender catching up), then
+    50 Hz: no static forces within it (the burst is not the stream's period)."""
+    rate_hz = 50.0
+    for _ in range(3):
+        time.sleep(0.3)  # a timeout first: the stream starts a new stretch
+        msgs = [link.good(k % len(SAMPLES)) for k in range(110)]
+        burst = 10
+        for msg in msgs[:burst]:
+            link.publish(msg)
+        gap, _ = live_stream_outputs(link, msgs[burst:], rate_hz)
+        if gap > 0.8 * PERIODS_PER_TIMEOUT / rate_hz:
+            continue  # the test's sends stalled: not a live stream by the rule
+        s0 = next(i for i, m in enumerate(link.side.messages('actuator_states'))
+                  if m.header.stamp == msgs[0].header.stamp)
+        everything = link.side.messages('actuator_states', s0)
+        end = next(i for i, m in enumerate(everything) if m.header.stamp
+                   == msgs[-1].header.stamp)
+        assert_only_setpoint_outputs(link, msgs, everything[:end + 1], gap,
+                                     f'a burst of {burst}, then {rate_hz:g} Hz')
+        return
+    pytest.fail(f'the test could not publish a steady 100 Hz stream in 3 attempts (load '
+                f'average {rh.load()})')
 
 
 def test_timeout_below_the_input_period_never_interleaves(link):

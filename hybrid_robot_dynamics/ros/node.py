@@ -38,10 +38,15 @@ stream was live, until a valid setpoint arrives; the limits apply to them too (r
 nothing is held, ERROR). The effective timeout is ``input_timeout_s``, but at least
 INPUT_PERIODS_PER_TIMEOUT (10) input periods of the live stream, and at least
 UNMEASURED_TIMEOUT_S (0.1 s) while the period is not measured yet (the stream's first
-setpoint, or the first after a timeout): static forces never interleave with a live stream,
-however small ``input_timeout_s`` is. The input period is an average over the intervals
-between valid setpoints, without the gaps (an interval across a timeout or longer than the
-effective timeout). Diagnostics report both timeouts and the period.
+MIN_INTERVALS (10) intervals, and again after a timeout): static forces never interleave with
+a live stream, however small ``input_timeout_s`` is. The input period is the mean interval
+over the last PERIOD_WINDOW (100, as many as the setpoint queue keeps) valid setpoints since
+the stream last (re)started after a timeout. A stall of the node itself (a busy machine
+deschedules it: a watchdog tick later than half the effective timeout) is not silence of its
+input: the silence is counted from the end of the stall, so the setpoints that arrived
+meanwhile are taken first; and since the window spans the stall with the burst of queued
+setpoints taken after it, the burst does not shrink the period. Diagnostics report both
+timeouts and the period.
 
 Clocks: the watchdog, the hold timer and the diagnostics period run on the steady clock
 whatever the ROS clock is, so with ``use_sim_time`` a stopped ``/clock`` (a crashed
@@ -66,6 +71,7 @@ import gc
 import math
 import sys
 import time
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -97,6 +103,16 @@ DIAGNOSTICS_MIN_INTERVAL_S = 0.02
 LOG_THROTTLE_S = 1.0
 INPUT_PERIODS_PER_TIMEOUT = 10
 """The effective timeout is at least this many measured input periods of the live stream."""
+MIN_INTERVALS = 10
+"""The input period counts as measured once the stream has this many intervals (one burst of
+a sender catching up is not its period)."""
+PERIOD_WINDOW = interface.SETPOINT_QOS.depth
+"""The input period is the mean interval over this many last valid setpoints: at least as
+many as the setpoint queue keeps, so a window that ends in a backlog taken after a stall of
+the node also spans the stall."""
+STALL_FRACTION = 0.5
+"""A watchdog tick later than this fraction of the effective timeout after the previous one:
+the node itself was not running; the input's silence is counted from that tick."""
 UNMEASURED_TIMEOUT_S = 0.1
 """... and at least this (s) while the stream's period is not measured yet."""
 
@@ -134,7 +150,12 @@ class InverseDynamicsNode(Node):
         self._last_error: Rejection | None = None
         self._last_valid_mono: float | None = None
         self._period_s: float | None = None  # input period of the live stream (see _accepted)
-        self._stretch = 0  # intervals measured since the stream (re)started
+        # arrival times of the valid setpoints since the stream (re)started, the last
+        # PERIOD_WINDOW + 1; whether they measure the period yet
+        self._arrivals: deque[float] = deque(maxlen=PERIOD_WINDOW + 1)
+        self._measured = False
+        self._last_tick_mono: float | None = None  # the watchdog's previous tick
+        self._stall_end_mono: float | None = None  # the node's last stall ended then
         self._last_pose = None  # (G, q_base_upper) of the last valid setpoint
         self._last_stamp = None
         self._mode = 'none yet'
@@ -270,9 +291,7 @@ class InverseDynamicsNode(Node):
 
     def _accepted(self, stamp, sample, mode, res, violation) -> None:
         now = time.monotonic()
-        last = self._last_valid_mono
-        if last is not None:
-            self._measure_period(now - last)
+        self._measure_period(now)
         self._last_valid_mono = now
         self._valid += 1
         self._last_pose = (sample[0], sample[3])
@@ -308,26 +327,29 @@ class InverseDynamicsNode(Node):
 
     # -- timeout ------------------------------------------------------------------------------
 
-    def _measure_period(self, dt: float) -> None:
-        """Take the interval ``dt`` (s) since the last valid setpoint into the input period
-        of the live stream (an exponential average over the stretch since the stream last
-        (re)started). An interval across a timeout, or longer than the effective timeout, is
-        a gap: it starts a new stretch and is not a period. The period of the last stretch
-        that had one stays for the hold rate."""
-        if self._timed_out or dt > self._effective_timeout_s():
-            self._stretch = 0
-            return
-        iv = self._period_s
-        self._period_s = dt if self._stretch == 0 or iv is None else iv + 0.1 * (dt - iv)
-        self._stretch += 1
+    def _measure_period(self, now: float) -> None:
+        """Take the arrival of a valid setpoint at ``now`` (monotonic s) into the input period
+        of the live stream: the mean interval over the last PERIOD_WINDOW arrivals of the
+        stretch since the stream last (re)started, once it has MIN_INTERVALS. An interval
+        across a timeout is a gap: it starts a new stretch and is not a period. The period of
+        the last stretch that had one stays for the hold rate."""
+        if self._timed_out:
+            self._arrivals.clear()
+            self._measured = False
+        arrivals = self._arrivals
+        arrivals.append(now)
+        n = len(arrivals) - 1
+        if n >= MIN_INTERVALS:
+            self._period_s = (now - arrivals[0]) / n
+            self._measured = True
 
     def _effective_timeout_s(self) -> float:
         """The time without a valid setpoint after which the node times out:
         ``input_timeout_s``, but at least INPUT_PERIODS_PER_TIMEOUT measured input periods of
         the live stream, and at least UNMEASURED_TIMEOUT_S while the stream's period is not
-        measured yet (its first setpoint; the first after a timeout). So static forces
-        never interleave with a live stream, however small ``input_timeout_s`` is."""
-        if self._stretch == 0 or self._period_s is None:
+        measured yet (its first MIN_INTERVALS intervals; again after a timeout). So static
+        forces never interleave with a live stream, however small ``input_timeout_s`` is."""
+        if not self._measured or self._period_s is None:
             return max(self._timeout_s, UNMEASURED_TIMEOUT_S)
         return max(self._timeout_s, INPUT_PERIODS_PER_TIMEOUT * self._period_s)
 
@@ -335,11 +357,19 @@ class InverseDynamicsNode(Node):
         if self._watchdog is not None:
             self.destroy_timer(self._watchdog)
         period = min(max(self._timeout_s / 4.0, 0.001), 0.25)
+        self._last_tick_mono = None
         self._watchdog = self.create_timer(period, self._on_watchdog, clock=self._steady)
 
     def _on_watchdog(self) -> None:
         now = time.monotonic()
+        prev, self._last_tick_mono = self._last_tick_mono, now
+        if prev is not None and now - prev > STALL_FRACTION * self._effective_timeout_s():
+            # this node was not running (a busy machine): its input was not silent, the
+            # setpoints that arrived meanwhile are in its queue; count from now
+            self._stall_end_mono = now
         last = self._last_valid_mono
+        if last is not None and self._stall_end_mono is not None:
+            last = max(last, self._stall_end_mono)
         overdue = not self._timed_out and last is not None and \
             now - last > self._effective_timeout_s()
         # a timeout needs two watchdog ticks in a row that see it: setpoints that arrived
@@ -350,7 +380,7 @@ class InverseDynamicsNode(Node):
             self._fired_timeout_s = timeout
             self._overdue = False
             self._timed_out = True
-            self._stretch = 0
+            self._measured = False
             self.get_logger().warning(
                 f'no valid setpoint for {timeout:g} s: '
                 + ('publishing the static forces at the last valid pose'
