@@ -418,6 +418,24 @@ class Link:
         return diag
 
 
+def stamp_ns(msg) -> int:
+    """``msg.header.stamp`` in ns."""
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def assert_no_output_after(link: Link, diag, absence_s: float, what: str) -> None:
+    """No actuator_states stamped after ``diag`` -- a diagnostics message the node published
+    once a change had taken effect -- within ``absence_s``. Outputs published before it may
+    still arrive meanwhile (a busy machine delays them): they are told apart by their stamps
+    (the node's clock), not by a pause that hopes they have arrived."""
+    since = stamp_ns(diag)
+    time.sleep(absence_s)  # the caller's documented bound: several output periods
+    late = [stamp_ns(m) - since for m in link.side.messages('actuator_states')
+            if stamp_ns(m) > since]
+    assert not late, f'{what}: {len(late)} outputs stamped up to {max(late) * 1e-9:.3f} s ' \
+        'after the change'
+
+
 def diag_value(arr, key):
     for status in arr.status:
         for kv in status.values:

@@ -233,7 +233,6 @@ def test_stroke_limit_reject_names_the_leg(link):
 def test_hold_static_obeys_the_limits(link):
     """on_timeout hold_static: with clamp the held static forces are clamped (and tau_lock
     is the static one); switched to reject, nothing is held and diagnostics go to ERROR."""
-    import time
     model = limited(link, 'clamp')
     r = set_params(link, on_timeout='hold_static')
     assert r.successful, r.reason
@@ -253,10 +252,8 @@ def test_hold_static_obeys_the_limits(link):
     diag = wait_diag(link, d0, lambda m: m.status[0].level == ERROR_LEVEL,
                      'diagnostics at ERROR: cannot hold static beyond the limit')
     assert 'limits.max_force' in diag.status[0].message
-    time.sleep(0.2)  # let an in-flight held output arrive
-    n1 = link.side.count('actuator_forces')
-    time.sleep(0.3)  # documented bound: several hold periods (<= the 0.1 s timeout each)
-    assert link.side.count('actuator_forces') == n1, 'held forces beyond the limit'
+    # documented bound: several hold periods (<= the 0.1 s timeout each)
+    rh.assert_no_output_after(link, diag, 0.5, 'held forces beyond the limit')
     r = set_params(link, on_timeout='stop')
     assert r.successful, r.reason
     link.flush()

@@ -62,7 +62,7 @@ def test_hold_static_publishes_gravity_forces_at_last_pose(link):
     # it was timed out when on_timeout became hold_static)
     burst(link, k)
     d0 = link.side.count('/diagnostics')
-    n0 = link.side.count('actuator_forces')
+    n0 = link.side.count('actuator_states')
     diag = wait_timed_out(link, d0)
     assert diag.status[0].level == b'\x01'
     assert 'holding the static forces' in diag.status[0].message
@@ -80,15 +80,14 @@ def test_hold_static_publishes_gravity_forces_at_last_pose(link):
     for m in locks[n0:n0 + 10]:
         close([m.wrench.torque.z], [static_lock], what='hold_static tau_lock')
         assert m.header.frame_id == 'base_link'
-    times = [t for t, _ in link.side.inbox['actuator_forces'][n0:n0 + 10]]
-    period = (times[-1] - times[0]) / 9
+    period = stamped_period(link.side.wait_count('actuator_states', n0 + 10, 5.0)[n0:n0 + 10])
     assert 0.005 < period < 0.2, f'hold period {period:.4f} s is not near the input rate'
     # switching to stop while holding ends the hold
+    d1 = link.side.count('/diagnostics')
     set_param(link, 'on_timeout', 'stop')
-    time.sleep(0.1)  # let an in-flight hold output arrive
-    n1 = link.side.count('actuator_forces')
-    time.sleep(ABSENCE_S)  # documented bound, as above
-    assert link.side.count('actuator_forces') == n1, 'still holding after on_timeout := stop'
+    rh.assert_no_output_after(link, link.side.wait_message(
+        '/diagnostics', lambda m: diag_value(m, 'on_timeout') == 'stop', d1, 5.0,
+        'diagnostics with on_timeout stop'), ABSENCE_S, 'still holding after on_timeout := stop')
     link.flush()
     forces, _, _ = link.exchange(link.good(2))
     close(forces.data, inverse_dynamics_one(MODEL, *SAMPLES[2]).force, what='after hold')
@@ -110,10 +109,16 @@ def burst(link, k, n=15, pause_s=0.02):
     return (sent[-1] - sent[0]) / (n - 1)
 
 
+def stamped_period(states) -> float:
+    """The mean interval (s) of held outputs by their stamps (the node's clock when it
+    published them; the test's arrival times would add its own scheduling delays)."""
+    return (rh.stamp_ns(states[-1]) - rh.stamp_ns(states[0])) * 1e-9 / (len(states) - 1)
+
+
 def hold_period(link, n0, count=10):
-    msgs = link.side.wait_count('actuator_forces', n0 + count, 10.0, 'holding static forces')
-    times = [t for t, _ in link.side.inbox['actuator_forces'][n0:n0 + count]]
-    return (times[-1] - times[0]) / (count - 1), msgs
+    """The hold period from the stamps of the ``count`` held outputs from index ``n0``."""
+    msgs = link.side.wait_count('actuator_states', n0 + count, 10.0, 'holding static forces')
+    return stamped_period(msgs[n0:n0 + count]), msgs
 
 
 def test_hold_rate_is_the_live_input_rate_after_a_gap(link):
@@ -128,7 +133,7 @@ def test_hold_rate_is_the_live_input_rate_after_a_gap(link):
         time.sleep(4.0)  # the gap (holding meanwhile)
         link.flush()
         interval = burst(link, k)
-        n0 = link.side.count('actuator_forces')
+        n0 = link.side.count('actuator_states')
         wait_timed_out(link, link.side.count('/diagnostics'))
         period, _ = hold_period(link, n0)
         # (2x: a loaded machine delays timer ticks; a gap in the average gives 4x and more)
@@ -178,14 +183,20 @@ def live_stream_outputs(link, msgs, rate_hz, during=None):
     return gap, states[begin:end + 1]
 
 
-def assert_only_setpoint_outputs(link, msgs, outputs, gap, what):
+def node_timeouts(link) -> list[str]:
+    """The node's log lines of its timeouts so far (each names the effective timeout)."""
+    return [line for line in link.proc.output()[1].splitlines() if 'no valid setpoint' in line]
+
+
+def assert_only_setpoint_outputs(link, msgs, outputs, gap, what, logged=0):
+    """Every output of the stream is a setpoint's; ``logged``: the node's timeouts logged
+    before the stream (the failure shows those of the stream)."""
     stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs}
     where = [i for i, m in enumerate(outputs)
              if (m.header.stamp.sec, m.header.stamp.nanosec) not in stamps]
-    log = [line for line in link.proc.output()[1].splitlines() if 'no valid setpoint' in line]
     assert not where, f'{what}: {len(where)} outputs not of a setpoint (static forces) ' \
         f'within the live stream, at {where[:10]}; largest send gap {gap:.4f} s; load ' \
-        f'average {rh.load()}; node log {log[-3:]}'
+        f'average {rh.load()}; the node\'s timeouts: {node_timeouts(link)[logged:][:3]}'
     assert len(outputs) == len(msgs), f'{what}: {len(outputs)} outputs for {len(msgs)} setpoints'
 
 
@@ -200,6 +211,18 @@ def tiny_timeout(link):
     set_param(link, 'on_timeout', 'stop')
     time.sleep(0.1)  # let an in-flight hold output arrive
     link.flush()
+
+
+ATTEMPTS = 5
+"""A stream test repeats an attempt in which the test's own sends stalled (on a busy machine);
+after ATTEMPTS such attempts it is skipped, naming the gaps and the load."""
+
+
+def skip_unsteady(gaps, rate_hz):
+    pytest.skip(f'this machine did not let the test send a steady {rate_hz:g} Hz stream: '
+                f'largest gaps between its sends {[round(g, 3) for g in gaps]} s in '
+                f'{len(gaps)} attempts (a live stream has none above '
+                f'{0.8 * PERIODS_PER_TIMEOUT / rate_hz:g} s), load average {rh.load()}')
 
 
 STALL_S = 0.3
@@ -219,32 +242,37 @@ def test_a_stall_of_the_node_is_not_a_gap_of_its_input(link, tiny_timeout):
             os.kill(pid, signal.SIGSTOP)
         elif i == 60 + round(STALL_S * RATE_HZ):
             os.kill(pid, signal.SIGCONT)
-    for _ in range(3):
+    gaps = []
+    for _ in range(ATTEMPTS):
         msgs = [link.good(k % len(SAMPLES)) for k in range(200)]
+        logged = len(node_timeouts(link))
         try:
             gap, outputs = live_stream_outputs(link, msgs, RATE_HZ, stall)
         finally:
             os.kill(pid, signal.SIGCONT)
+        gaps.append(gap)
         if gap > 0.8 * PERIODS_PER_TIMEOUT / RATE_HZ:
             continue  # the test's sends stalled: not a live stream by the rule
         assert_only_setpoint_outputs(link, msgs, outputs, gap, 'the node stopped for '
-                                     f'{STALL_S:g} s')
+                                     f'{STALL_S:g} s', logged)
         return
-    pytest.fail(f'the test could not publish a steady 100 Hz stream in 3 attempts (load '
-                f'average {rh.load()})')
+    skip_unsteady(gaps, RATE_HZ)
 
 
 def test_a_burst_does_not_shrink_the_measured_period(link, tiny_timeout):
     """A live stream whose first 10 setpoints come at once (a sender catching up), then
     50 Hz: no static forces within it (the burst is not the stream's period)."""
     rate_hz = 50.0
-    for _ in range(3):
+    gaps = []
+    for _ in range(ATTEMPTS):
         time.sleep(0.3)  # a timeout first: the stream starts a new stretch
         msgs = [link.good(k % len(SAMPLES)) for k in range(110)]
+        logged = len(node_timeouts(link))
         burst = 10
         for msg in msgs[:burst]:
             link.publish(msg)
         gap, _ = live_stream_outputs(link, msgs[burst:], rate_hz)
+        gaps.append(gap)
         if gap > 0.8 * PERIODS_PER_TIMEOUT / rate_hz:
             continue  # the test's sends stalled: not a live stream by the rule
         s0 = next(i for i, m in enumerate(link.side.messages('actuator_states'))
@@ -253,10 +281,36 @@ def test_a_burst_does_not_shrink_the_measured_period(link, tiny_timeout):
         end = next(i for i, m in enumerate(everything) if m.header.stamp
                    == msgs[-1].header.stamp)
         assert_only_setpoint_outputs(link, msgs, everything[:end + 1], gap,
-                                     f'a burst of {burst}, then {rate_hz:g} Hz')
+                                     f'a burst of {burst}, then {rate_hz:g} Hz', logged)
         return
-    pytest.fail(f'the test could not publish a steady 100 Hz stream in 3 attempts (load '
-                f'average {rh.load()})')
+    skip_unsteady(gaps, rate_hz)
+
+
+def test_no_static_forces_once_the_stream_resumes(link, tiny_timeout):
+    """Holding at about 1 kHz (the rate of the stream before), a stream resumes at 100 Hz:
+    from its first output on, every output is a setpoint's -- a hold tick already due when
+    the first setpoint is taken publishes nothing. RESUMPTIONS resumptions (before the fix,
+    about one in ten published a static output)."""
+    gaps = []
+    for rep in range(RESUMPTIONS):
+        fast = [link.good(3) for _ in range(60)]
+        live_stream_outputs(link, fast, 1000.0)
+        n0 = link.side.count('actuator_states')
+        link.side.wait_count('actuator_states', n0 + 20, 5.0, 'held outputs')
+        msgs = [link.good(k % len(SAMPLES)) for k in range(20)]
+        logged = len(node_timeouts(link))
+        gap, outputs = live_stream_outputs(link, msgs, RATE_HZ)
+        gaps.append(gap)
+        if gap > 0.8 * PERIODS_PER_TIMEOUT / RATE_HZ:
+            continue  # the test's sends stalled: not a live stream by the rule
+        assert_only_setpoint_outputs(link, msgs, outputs, gap, f'resumption {rep + 1}',
+                                     logged)
+    live = sum(g <= 0.8 * PERIODS_PER_TIMEOUT / RATE_HZ for g in gaps)
+    if live < 0.8 * RESUMPTIONS:
+        skip_unsteady(gaps, RATE_HZ)
+
+
+RESUMPTIONS = 30
 
 
 def test_timeout_below_the_input_period_never_interleaves(link):
@@ -266,7 +320,8 @@ def test_timeout_below_the_input_period_never_interleaves(link):
     set_param(link, 'on_timeout', 'hold_static')
     set_param(link, 'input_timeout_s', 1e-6)
     try:
-        for attempt in range(3):
+        gaps = []
+        for attempt in range(ATTEMPTS):
             msgs = [link.good(k % len(SAMPLES)) for k in range(150)]
             stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs}
             s0 = link.side.count('actuator_states')
@@ -278,6 +333,7 @@ def test_timeout_below_the_input_period_never_interleaves(link):
                                    s0, 10.0, 'the output of the last setpoint of the stream')
             timed = link.side.inbox['actuator_states'][s0:]
             states = [m for _, m in timed]
+            gaps.append(gap)
             if gap > 0.8 * PERIODS_PER_TIMEOUT / RATE_HZ:
                 continue  # the test's sends stalled: not a live stream by the rule
             # from the first setpoint's output (the node was holding before) to the last's
@@ -304,7 +360,7 @@ def test_timeout_below_the_input_period_never_interleaves(link):
                    if m.status[0].level != b'\x00']
             assert not bad, f'diagnostics not OK while the stream was live: {bad[:3]}'
             return
-        pytest.fail('the test could not publish a steady 100 Hz stream in 3 attempts')
+        skip_unsteady(gaps, RATE_HZ)
     finally:
         set_param(link, 'input_timeout_s', 0.1)
         set_param(link, 'on_timeout', 'stop')

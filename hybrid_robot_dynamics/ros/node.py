@@ -36,17 +36,18 @@ WARN; ``on_timeout: stop`` publishes nothing, ``hold_static`` publishes the stat
 forces at the last valid pose (and their tau_lock), at the input rate measured while the
 stream was live, until a valid setpoint arrives; the limits apply to them too (reject:
 nothing is held, ERROR). The effective timeout is ``input_timeout_s``, but at least
-INPUT_PERIODS_PER_TIMEOUT (10) input periods of the live stream, and at least
-UNMEASURED_TIMEOUT_S (0.1 s) while the period is not measured yet (the stream's first
-MIN_INTERVALS (10) intervals, and again after a timeout): static forces never interleave with
-a live stream, however small ``input_timeout_s`` is. The input period is the mean interval
-over the last PERIOD_WINDOW (100, as many as the setpoint queue keeps) valid setpoints since
-the stream last (re)started after a timeout. A stall of the node itself (a busy machine
-deschedules it: a watchdog tick later than half the effective timeout) is not silence of its
-input: the silence is counted from the end of the stall, so the setpoints that arrived
-meanwhile are taken first; and since the window spans the stall with the burst of queued
-setpoints taken after it, the burst does not shrink the period. Diagnostics report both
-timeouts and the period.
+INPUT_PERIODS_PER_TIMEOUT (10) input periods of the live stream and LONGEST_FACTOR (2) times
+its longest recent interval, and at least UNMEASURED_TIMEOUT_S (0.1 s) while the period is
+not measured yet (the stream's first 0.1 s and MIN_INTERVALS (10) intervals, and again after
+a timeout): static forces never interleave with a live stream, however small
+``input_timeout_s`` is. The input period is the mean interval over the last PERIOD_WINDOW
+(100, as many as the setpoint queue keeps) valid setpoints since the stream last (re)started
+after a timeout, the longest interval the longest of those. So a burst (a sender catching up;
+the setpoints queued while the node was descheduled) does not shrink the timeout. A stall of
+the node itself (a busy machine deschedules it: a watchdog tick later than half the effective
+timeout) is not silence of its input: the silence is counted from the end of the stall, so
+the setpoints that arrived meanwhile are taken first. Diagnostics report both timeouts and the
+period.
 
 Clocks: the watchdog, the hold timer and the diagnostics period run on the steady clock
 whatever the ROS clock is, so with ``use_sim_time`` a stopped ``/clock`` (a crashed
@@ -104,12 +105,14 @@ LOG_THROTTLE_S = 1.0
 INPUT_PERIODS_PER_TIMEOUT = 10
 """The effective timeout is at least this many measured input periods of the live stream."""
 MIN_INTERVALS = 10
-"""The input period counts as measured once the stream has this many intervals (one burst of
-a sender catching up is not its period)."""
+"""The input period counts as measured once the stream has this many intervals and has lasted
+UNMEASURED_TIMEOUT_S (so a burst at its start is not its period)."""
 PERIOD_WINDOW = interface.SETPOINT_QOS.depth
 """The input period is the mean interval over this many last valid setpoints: at least as
 many as the setpoint queue keeps, so a window that ends in a backlog taken after a stall of
 the node also spans the stall."""
+LONGEST_FACTOR = 2.0
+"""The effective timeout is at least this many times the longest of the window's intervals."""
 STALL_FRACTION = 0.5
 """A watchdog tick later than this fraction of the effective timeout after the previous one:
 the node itself was not running; the input's silence is counted from that tick."""
@@ -153,6 +156,8 @@ class InverseDynamicsNode(Node):
         # arrival times of the valid setpoints since the stream (re)started, the last
         # PERIOD_WINDOW + 1; whether they measure the period yet
         self._arrivals: deque[float] = deque(maxlen=PERIOD_WINDOW + 1)
+        self._intervals: deque[float] = deque(maxlen=PERIOD_WINDOW)
+        self._longest_s = math.nan  # the longest of the intervals, once measured
         self._measured = False
         self._last_tick_mono: float | None = None  # the watchdog's previous tick
         self._stall_end_mono: float | None = None  # the node's last stall ended then
@@ -330,28 +335,36 @@ class InverseDynamicsNode(Node):
     def _measure_period(self, now: float) -> None:
         """Take the arrival of a valid setpoint at ``now`` (monotonic s) into the input period
         of the live stream: the mean interval over the last PERIOD_WINDOW arrivals of the
-        stretch since the stream last (re)started, once it has MIN_INTERVALS. An interval
-        across a timeout is a gap: it starts a new stretch and is not a period. The period of
-        the last stretch that had one stays for the hold rate."""
+        stretch since the stream last (re)started, once it has MIN_INTERVALS and has lasted
+        UNMEASURED_TIMEOUT_S; and the longest of those intervals. An interval across a
+        timeout is a gap: it starts a new stretch and is not a period. The period of the last
+        stretch that had one stays for the hold rate."""
+        arrivals, intervals = self._arrivals, self._intervals
         if self._timed_out:
-            self._arrivals.clear()
+            arrivals.clear()
+            intervals.clear()
             self._measured = False
-        arrivals = self._arrivals
+        if arrivals:
+            intervals.append(now - arrivals[-1])
         arrivals.append(now)
-        n = len(arrivals) - 1
-        if n >= MIN_INTERVALS:
+        n = len(intervals)
+        if n >= MIN_INTERVALS and (self._measured
+                                   or now - arrivals[0] >= UNMEASURED_TIMEOUT_S):
             self._period_s = (now - arrivals[0]) / n
+            self._longest_s = max(intervals)
             self._measured = True
 
     def _effective_timeout_s(self) -> float:
         """The time without a valid setpoint after which the node times out:
         ``input_timeout_s``, but at least INPUT_PERIODS_PER_TIMEOUT measured input periods of
-        the live stream, and at least UNMEASURED_TIMEOUT_S while the stream's period is not
-        measured yet (its first MIN_INTERVALS intervals; again after a timeout). So static
-        forces never interleave with a live stream, however small ``input_timeout_s`` is."""
+        the live stream and LONGEST_FACTOR times its longest recent interval, and at least
+        UNMEASURED_TIMEOUT_S while the stream's period is not measured yet (its first 0.1 s
+        and MIN_INTERVALS intervals; again after a timeout). So static forces never
+        interleave with a live stream, however small ``input_timeout_s`` is."""
         if not self._measured or self._period_s is None:
             return max(self._timeout_s, UNMEASURED_TIMEOUT_S)
-        return max(self._timeout_s, INPUT_PERIODS_PER_TIMEOUT * self._period_s)
+        return max(self._timeout_s, INPUT_PERIODS_PER_TIMEOUT * self._period_s,
+                   LONGEST_FACTOR * self._longest_s)
 
     def _start_watchdog(self) -> None:
         if self._watchdog is not None:
@@ -405,6 +418,10 @@ class InverseDynamicsNode(Node):
             self._hold_timer = None
 
     def _on_hold(self) -> None:
+        if self._hold_timer is None or not self._timed_out or self._on_timeout != 'hold_static':
+            # a tick of a hold timer already destroyed (a valid setpoint arrived, or
+            # on_timeout changed) that the executor had queued: the hold has ended
+            return
         G, q = self._last_pose
         model = self._model
         try:
