@@ -18,7 +18,6 @@ Exit status 0 on success.
 from __future__ import annotations
 
 import argparse
-import os
 import pathlib
 import signal
 import subprocess
