@@ -234,6 +234,11 @@ class RosSide:
         with self._lock:
             return [m for _, m in self.inbox.get(key, ())[start:]]
 
+    def timed(self, key: str, start: int = 0) -> list:
+        """``(monotonic receive time, message)`` from index ``start``."""
+        with self._lock:
+            return list(self.inbox.get(key, ())[start:])
+
     def wait_count(self, key: str, n: int, timeout: float, what: str = '') -> list:
         """Wait until ``inbox[key]`` holds at least ``n`` messages; return them all."""
         deadline = time.monotonic() + timeout

@@ -119,8 +119,8 @@ def test_signal_during_start_up_exits_cleanly(exe, starts):
         delay = rng.uniform(0.0, 0.3)
         t0 = time.monotonic()
         proc = rh.Process(exe)
-        rh.wait_until(lambda p=proc: importing_numpy(p.proc.pid) or not p.alive(), 10.0,
-                      'the node to begin importing numpy', poll=0.001)
+        rh.wait_until(lambda p=proc: importing_numpy(p.proc.pid) or not p.alive(),
+                      rh.START_TIMEOUT_S, 'the node to begin importing numpy', poll=0.001)
         sent = max(delay, time.monotonic() - t0)
         time.sleep(max(0.0, t0 + delay - time.monotonic()))
         proc.proc.send_signal(sig)

@@ -21,6 +21,7 @@ from ros_helpers import MODEL, SAMPLES, close, diag_value
 ZERO = (0.0, 0.0, 0.0)
 SIM_START_NS = 500 * 1_000_000_000
 TICK_NS = 10_000_000  # /clock at 100 Hz of wall time, 1x real time
+WINDOW_S = 3.0  # diagnostics are counted over this long with /clock stopped
 
 
 def ns_to_time(ns: int) -> Time:
@@ -111,12 +112,17 @@ def test_crashed_simulator_times_out_holds_and_reports(link):
     state = side.wait_count('actuator_states', s0 + 1, 5.0)[s0]
     assert time_ns(state.header.stamp) == frozen, \
         f'hold stamp {time_ns(state.header.stamp)} is not the last /clock {frozen}'
-    # diagnostics keep their period (1 s) with the clock stopped
+    # diagnostics keep their period (1 s) with the clock stopped: over WINDOW_S, at least
+    # two and at most WINDOW_S + 2 (one tick more, and one delivered late from before), not a
+    # burst; counted, not timed between two arrivals (a busy machine delays one of them)
     d1 = side.count('/diagnostics')
     t1 = time.monotonic()
-    diags = side.wait_count('/diagnostics', d1 + 2, 3.5, 'periodic diagnostics with /clock '
-                            'stopped')[d1:]
-    assert time.monotonic() - t1 > 0.9, 'two diagnostics within 0.9 s: not the 1 s period'
+    side.wait_count('/diagnostics', d1 + 2, WINDOW_S, 'periodic diagnostics with /clock '
+                    'stopped')
+    time.sleep(max(0.0, t1 + WINDOW_S - time.monotonic()))
+    diags = [m for t, m in side.timed('/diagnostics', d1) if t <= t1 + WINDOW_S]
+    assert len(diags) <= WINDOW_S + 2, \
+        f'{len(diags)} diagnostics in {WINDOW_S:g} s: not the 1 s period'
     for m in diags:
         assert time_ns(m.header.stamp) == frozen, 'diagnostics not stamped on the ROS clock'
         age = float(diag_value(m, 'input age (s)'))

@@ -193,7 +193,7 @@ class Stream:
         first, last = self.msgs[0].header.stamp, self.msgs[-1].header.stamp
         link.side.wait_message('actuator_states', lambda m: m.header.stamp == last, s0, 10.0,
                                'the output of the last setpoint of the stream')
-        timed = link.side.inbox['actuator_states'][s0:]
+        timed = link.side.timed('actuator_states', s0)
         begin = next(i for i, (_, m) in enumerate(timed) if m.header.stamp == first)
         end = next(i for i, (_, m) in enumerate(timed) if m.header.stamp == last)
         self.timed = timed[begin:end + 1]
@@ -353,7 +353,7 @@ def test_timeout_below_the_input_period_never_interleaves(link, tiny_timeout):
     s = attempts('a 100 Hz stream', make)
     # diagnostics received while the stream's outputs were arriving
     first_t, last_t = s.timed[0][0], s.timed[-1][0]
-    during = [m for t, m in link.side.inbox['/diagnostics'][d0[0]:]
+    during = [m for t, m in link.side.timed('/diagnostics', d0[0])
               if first_t + 0.05 < t < last_t]
     assert during, 'no diagnostics during the 1.5 s stream'
     bad = [(m.status[0].level, m.status[0].message) for m in during
