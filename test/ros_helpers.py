@@ -428,17 +428,18 @@ def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def assert_no_output_after(link: Link, diag, absence_s: float, what: str) -> None:
-    """No actuator_states stamped after ``diag`` -- a diagnostics message the node published
-    once a change had taken effect -- within ``absence_s``. Outputs published before it may
-    still arrive meanwhile (a busy machine delays them): they are told apart by their stamps
-    (the node's clock), not by a pause that hopes they have arrived."""
+def assert_none_stamped_after(side: RosSide, key: str, diag, absence_s: float,
+                              what: str) -> None:
+    """No message on ``key`` stamped after ``diag`` -- a diagnostics message the node
+    published once a change had taken effect -- within ``absence_s``. Messages published
+    before it may still arrive meanwhile (a busy machine delays them, and the test's executor
+    may take the diagnostics before an older message of another topic): they are told apart
+    by their stamps (the node's clock), not by a pause that hopes they have arrived."""
     since = stamp_ns(diag)
     time.sleep(absence_s)  # the caller's documented bound: several output periods
-    late = [stamp_ns(m) - since for m in link.side.messages('actuator_states')
-            if stamp_ns(m) > since]
-    assert not late, f'{what}: {len(late)} outputs stamped up to {max(late) * 1e-9:.3f} s ' \
-        'after the change'
+    late = [stamp_ns(m) - since for m in side.messages(key) if stamp_ns(m) > since]
+    assert not late, f'{what}: {len(late)} messages on {key} stamped up to ' \
+        f'{max(late) * 1e-9:.3f} s after the change'
 
 
 def diag_value(arr, key):

@@ -253,7 +253,8 @@ def test_hold_static_obeys_the_limits(link):
                      'diagnostics at ERROR: cannot hold static beyond the limit')
     assert 'limits.max_force' in diag.status[0].message
     # documented bound: several hold periods (<= the 0.1 s timeout each)
-    rh.assert_no_output_after(link, diag, 0.5, 'held forces beyond the limit')
+    rh.assert_none_stamped_after(link.side, 'actuator_states', diag, 0.5,
+                                 'held forces beyond the limit')
     r = set_params(link, on_timeout='stop')
     assert r.successful, r.reason
     link.flush()

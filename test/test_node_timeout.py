@@ -86,9 +86,11 @@ def test_hold_static_publishes_gravity_forces_at_last_pose(link):
     # switching to stop while holding ends the hold
     d1 = link.side.count('/diagnostics')
     set_param(link, 'on_timeout', 'stop')
-    rh.assert_no_output_after(link, link.side.wait_message(
-        '/diagnostics', lambda m: diag_value(m, 'on_timeout') == 'stop', d1, 5.0,
-        'diagnostics with on_timeout stop'), ABSENCE_S, 'still holding after on_timeout := stop')
+    changed = link.side.wait_message('/diagnostics',
+                                     lambda m: diag_value(m, 'on_timeout') == 'stop', d1, 5.0,
+                                     'diagnostics with on_timeout stop')
+    rh.assert_none_stamped_after(link.side, 'actuator_states', changed, ABSENCE_S,
+                                 'still holding after on_timeout := stop')
     link.flush()
     forces, _, _ = link.exchange(link.good(2))
     close(forces.data, inverse_dynamics_one(MODEL, *SAMPLES[2]).force, what='after hold')
