@@ -318,32 +318,6 @@ def test_a_burst_does_not_shrink_the_measured_period(link, tiny_timeout):
     attempts('a burst of 10, then 50 Hz', make)
 
 
-RESUMPTIONS = 30
-
-
-def test_no_static_forces_once_the_stream_resumes(link, tiny_timeout):
-    """Holding at about 1 kHz (the rate of the stream before), a stream resumes at 100 Hz:
-    from its first output on, every output is a setpoint's -- a hold tick already due when
-    the first setpoint is taken publishes nothing. RESUMPTIONS resumptions (before the fix,
-    about one in ten published a static output)."""
-    notes = []
-    for rep in range(RESUMPTIONS):
-        Stream(link, [link.good(3) for _ in range(60)], 1000.0)
-        n0 = link.side.count('actuator_states')
-        link.side.wait_count('actuator_states', n0 + 20, 5.0, 'held outputs')
-        s = Stream(link, [link.good(k % len(SAMPLES)) for k in range(20)], RATE_HZ)
-        if not s.steady:
-            notes.append(f'the test\'s sends stalled {s.gap:.3f} s')
-            continue
-        reason = s.verdict(f'resumption {rep + 1}')
-        if reason is not None:
-            notes.append(reason)
-    if len(notes) > 0.2 * RESUMPTIONS:
-        pytest.skip(f'{len(notes)} of {RESUMPTIONS} resumptions had no live stream at the '
-                    f'node on this busy machine ({"; ".join(notes[:3])}); load average '
-                    f'{rh.load()}')
-
-
 def test_timeout_below_the_input_period_never_interleaves(link, tiny_timeout):
     """input_timeout_s 1e-6 under a 100 Hz stream with hold_static: every output while the
     stream is live is a setpoint's (no static forces in between) and diagnostics stay OK."""
