@@ -1,6 +1,13 @@
 """``input_timeout_s`` with ``on_timeout`` = ``stop`` and = ``hold_static`` (switched live on one
 node). Absence checks wait a documented bound: ABSENCE_S, several times the 0.1 s timeout and
-the 25 ms watchdog period."""
+the 25 ms watchdog period; held outputs published before a change, however late they arrive,
+are told from those after it by their stamps.
+
+The stream tests set ``input_timeout_s`` 1e-6, so the node's own rule decides (10 measured
+input periods), and need a live stream at the node. A busy machine may not give one (the
+test's sends stall, or its setpoints reach the node late): :class:`Stream` tells that apart
+from a defect of the node, and :func:`attempts` repeats such an attempt, then skips naming
+why."""
 
 from __future__ import annotations
 
